@@ -29,9 +29,10 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from .atomic import atomic_write_bytes
-from .validation import ShapeError, as_float_array, check_symmetric
+from .validation import ShapeError, as_float_array, check_choice, check_symmetric
 
 __all__ = ["MODEL_FORMAT", "MODEL_FORMAT_VERSION", "ModelFileError", "StructuralModel"]
 
@@ -39,6 +40,17 @@ MODEL_FORMAT = "piezo-structural-model"
 MODEL_FORMAT_VERSION = 1
 
 _ARRAYS = ("M", "C", "K", "K_s", "K_D", "recovery")
+
+
+def _cho_factor(M: np.ndarray):
+    try:
+        return scipy.linalg.cho_factor(M)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError("M must be positive definite to form the state-space model") from exc
+
+
+def _cho_solve(factor, rhs: np.ndarray) -> np.ndarray:
+    return scipy.linalg.cho_solve(factor, rhs)
 
 
 class ModelFileError(ValueError):
@@ -167,6 +179,42 @@ class StructuralModel:
     def n_actuators(self) -> int:
         """Number of actuators ``m``."""
         return self.K_D.shape[1]
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First-order form (A, B, C) with state ``x = (q, q')`` (Eqs. 47-52).
+
+        Returns
+        -------
+        A : (2n, 2n) ndarray
+            ``[[0, I], [-M^-1 K, -M^-1 C]]`` (Eq. 50).
+        B : (2n, m) ndarray
+            ``[[0], [-M^-1 K_D]]`` (Eq. 51; ERRATA: "K_D r" is K_D).
+        C : (r, 2n) ndarray
+            ``[0, K_s]`` (Eq. 52).
+        """
+        n = self.n_dof
+        factor = _cho_factor(self.M)
+        Minv_K = _cho_solve(factor, self.K)
+        Minv_C = _cho_solve(factor, self.C)
+        Minv_KD = _cho_solve(factor, self.K_D)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv_K, -Minv_C]])
+        B = np.vstack([np.zeros((n, self.n_actuators)), -Minv_KD])
+        C = np.hstack([np.zeros((self.n_sensors, n)), self.K_s])
+        return A, B, C
+
+    def recovery_outputs(self, *, quantity: str = "velocity") -> np.ndarray:
+        """Output matrix ``(p, 2n)`` giving the recovered physical DOFs from the state ``(q, q')``.
+
+        Parameters
+        ----------
+        quantity : {"displacement", "velocity"}, keyword-only
+            ``[T, 0]`` for displacements ``z = T q``, ``[0, T]`` for velocities ``z' = T q'``.
+        """
+        check_choice(quantity, "quantity", ("displacement", "velocity"))
+        Z = np.zeros_like(self.recovery)
+        if quantity == "displacement":
+            return np.hstack([self.recovery, Z])
+        return np.hstack([Z, self.recovery])
 
     def replace(self, **changes: Any) -> StructuralModel:
         """A copy with the given fields replaced (validated again)."""
