@@ -38,8 +38,11 @@ def test_state_space_matches_second_order_eigenvalues():
     Z = np.zeros((n, n))
     lhs = np.block([[Z, np.eye(n)], [-m.K, -m.C]])
     rhs = np.block([[np.eye(n), Z], [Z, m.M]])
-    lam_ref = np.sort_complex(eig(lhs, rhs, right=False))
-    assert np.allclose(np.sort_complex(np.linalg.eigvals(A)), lam_ref, rtol=1e-10)
+    lam_ref = eig(lhs, rhs, right=False)
+    lam = np.linalg.eigvals(A)
+    # pair each eigenvalue with its nearest reference (sorting conjugate pairs is ambiguous)
+    nearest = np.min(np.abs(lam[:, None] - lam_ref[None, :]), axis=1)
+    assert np.all(nearest <= 1e-10 * np.abs(lam))
     assert np.allclose(B[n:], -np.linalg.solve(m.M, m.K_D))
     assert np.array_equal(C[:, n:], m.K_s)
 
