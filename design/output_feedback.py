@@ -1,0 +1,626 @@
+"""Optimal static output feedback ``u = -G y`` (Eqs. 53-58).
+
+Minimize over the gain ``G`` (m x r)
+
+.. math::
+
+    J(G) = \\operatorname{tr}(K X_0) + \\gamma(G)                                   \\quad (54)
+
+    (A - BGC)^T K + K (A - BGC) + Q + C^T G^T R G C = 0                            \\quad (55)
+
+with ``A - BGC`` stable. With the multiplier ``L``,
+
+.. math::
+
+    (A - BGC) L + L (A - BGC)^T + X_0 = 0                                          \\quad (56a)
+
+the gradient is ``dJ/dG = 2 (R G C - B^T K) L C^T + dgamma/dG``, and its zero is the stationarity
+condition of Eq. (56c) (ERRATA: ``G = R^-1 [B^T K L C^T - gamma_G/2] (C L C^T)^-1``; the printed
+Eq. (55) term ``C^T G R G C`` is ``C^T G^T R G C``).
+
+Two methods:
+
+``"newton"`` (default)
+    Trust-region Newton on the free gain entries. Steps come from Steihaug's truncated conjugate
+    gradients on the exact Hessian, whose products each cost two Lyapunov solves with the Schur form
+    already computed for the gradient. The conjugate gradients are preconditioned by the metric
+    ``H0[E] = 2 R E (C L C^T) + W o E`` -- the operator behind the Moerder-Calise step -- so that
+    the iteration does not depend on the units of inputs and outputs.
+``"moerder-calise"``
+    The paper's iteration (Eqs. 56-58; Moerder and Calise 1985): ``G <- G + alpha dG`` with
+    ``dG`` from Eq. (57), ``alpha`` halved from 1 until ``A - BGC`` is stable and ``J`` decreases
+    (Armijo); each line search starts from twice the last accepted ``alpha`` (at most 1), which
+    saves trial solves without changing the iteration. Kept as the reference.
+
+Stopping rule (both methods, scale-free): stop when ``g^T H0^-1 g <= rtol * J``, where ``g`` is
+the gradient on the free entries. ``g^T H0^-1 g`` is the decrease of ``J`` that a full
+Moerder-Calise step predicts (in units of ``J``), so the rule does not depend on how inputs,
+outputs or ``J`` are scaled.
+
+The penalty of Eq. (59) generalizes to ``gamma(G) = 1/2 sum_ij W_ij G_ij^2`` with a weight per
+element (``penalty=W``; Eq. 59 is ``W = nu (1 - I)``). A structure mask holds entries at zero
+(e.g. a diagonal, decentralized ``G``).
+
+References
+----------
+W. S. Levine and M. Athans, "On the determination of the optimal constant output feedback gains for
+linear multivariable systems", IEEE TAC 15(1), 1970.
+D. D. Moerder and A. J. Calise, "Convergence of a numerical algorithm for calculating optimal output
+feedback gains", IEEE TAC 30(9), 1985.
+T. Steihaug, "The conjugate gradient method and trust regions in large scale optimization",
+SIAM J. Numer. Anal. 20(3), 1983.
+J. Nocedal and S. J. Wright, *Numerical Optimization*, 2nd ed., Springer, 2006, Algs. 4.1 and 7.2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+
+from ident.validation import (
+    ShapeError,
+    as_float_array,
+    check_choice,
+    check_positive_definite,
+    check_positive_semidefinite,
+)
+
+from .lyapunov import SchurLyapunov
+
+__all__ = [
+    "METHODS",
+    "NoStabilizingGainError",
+    "OutputFeedbackResult",
+    "off_diagonal_penalty",
+    "optimal_output_feedback",
+    "output_feedback_cost",
+]
+
+METHODS = ("newton", "moerder-calise")
+Method = Literal["newton", "moerder-calise"]
+
+
+class NoStabilizingGainError(ValueError):
+    """No output-feedback gain (of the requested structure) stabilizing ``A - BGC`` was found."""
+
+
+@dataclass(frozen=True, eq=False)
+class OutputFeedbackResult:
+    """Result of :func:`optimal_output_feedback`.
+
+    Attributes
+    ----------
+    G : (m, r) ndarray
+        Gain, ``u = -G y`` (V/V for voltage inputs and outputs). ``A - BGC`` is stable.
+    J : float
+        Cost ``tr(K X0) + gamma(G)`` (Eq. 54) at ``G``.
+    penalty_value : float
+        ``gamma(G)`` (Eq. 59), included in ``J``.
+    converged : bool
+        Whether the stopping rule ``g^T H0^-1 g <= rtol J`` was met.
+    message : str
+        Why the iteration stopped.
+    iterations : int
+        Outer iterations (accepted or rejected steps).
+    lyapunov_solves : int
+        Lyapunov equations solved (each one triangular Sylvester solve on a shared Schur form).
+    schur_factorizations : int
+        Real Schur factorizations of closed-loop matrices (one per trial gain).
+    K : (n, n) ndarray
+        Cost matrix of Eq. (55) at ``G``.
+    L : (n, n) ndarray
+        Multiplier of Eq. (56a) at ``G``.
+    gradient : (m, r) ndarray
+        ``dJ/dG`` at ``G`` (zero at held entries).
+    stationarity : float
+        ``g^T H0^-1 g / J`` at ``G`` (the stopping measure).
+    history : tuple of float
+        ``J`` after every accepted iteration, starting with the initial gain.
+    method : str
+        The method used.
+    G0 : (m, r) ndarray
+        The initial gain (given, zero, or from the stabilizing phase).
+    """
+
+    G: np.ndarray
+    J: float
+    penalty_value: float
+    converged: bool
+    message: str
+    iterations: int
+    lyapunov_solves: int
+    schur_factorizations: int
+    K: np.ndarray
+    L: np.ndarray
+    gradient: np.ndarray
+    stationarity: float
+    history: tuple[float, ...]
+    method: str
+    G0: np.ndarray
+
+
+def off_diagonal_penalty(nu: float, shape: tuple[int, int]) -> np.ndarray:
+    """Weights ``W`` of Eq. (59): ``nu`` on every off-diagonal element, 0 on the diagonal.
+
+    ``gamma(G) = 1/2 sum W_ij G_ij^2 = nu (g12^2 + g21^2) / 2`` for a 2 x 2 gain.
+    """
+    if not np.isfinite(nu) or nu < 0:
+        raise ValueError(f"nu must be a finite non-negative number, got {nu!r}")
+    W = np.full(shape, float(nu))
+    np.fill_diagonal(W, 0.0)
+    return W
+
+
+# ------------------------------------------------------------------------------------------------
+# The problem: cost, gradient and Hessian products on the free entries
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class _Point:
+    """Everything known at one gain. ``L`` and the gradient are filled in on demand."""
+
+    G: np.ndarray
+    schur: SchurLyapunov | None  # None: A - BGC not stable
+    K: np.ndarray | None = None
+    J: float = math.inf
+    L: np.ndarray | None = None
+    N: np.ndarray | None = None  # R G C - B^T K
+    g: np.ndarray | None = None  # gradient on the free entries
+    H0: np.ndarray | None = None  # preconditioner on the free entries
+    H0_chol: tuple | None = None
+
+
+class _Problem:
+    """The optimization problem; counts Lyapunov solves and Schur factorizations."""
+
+    def __init__(self, A, B, C, Q, X0, d, R, W, free):
+        self.A, self.B, self.C, self.Q, self.R, self.X0 = A, B, C, Q, R, X0
+        self.d = d  # state scaling of the balancing, x = D x~
+        self.W = W
+        self.free = free  # boolean mask (m, r)
+        self.idx = np.flatnonzero(free.ravel())
+        self.lyapunov_solves = 0
+        self.schur_factorizations = 0
+        # stable when the spectral abscissa is below -tiny * |A| (exactly 0 is not stable)
+        self.stable_tol = 1e-13 * max(1.0, float(np.max(np.abs(A))))
+
+    # -- gains <-> free-entry vectors
+    def to_gain(self, theta: np.ndarray) -> np.ndarray:
+        G = np.zeros(self.free.shape)
+        G.flat[self.idx] = theta
+        return G
+
+    def to_vector(self, G: np.ndarray) -> np.ndarray:
+        return G.ravel()[self.idx].copy()
+
+    def penalty(self, G: np.ndarray) -> float:
+        return 0.5 * float(np.sum(self.W * G * G))
+
+    # -- evaluations
+    def closed_loop(self, G: np.ndarray) -> np.ndarray:
+        return self.A - self.B @ G @ self.C
+
+    def point(self, G: np.ndarray) -> _Point:
+        """Schur form and cost at ``G`` (one factorization, one solve); J = inf if unstable."""
+        self.schur_factorizations += 1
+        schur = SchurLyapunov.factor(self.closed_loop(G))
+        if not schur.spectral_abscissa < -self.stable_tol:
+            return _Point(G=G, schur=None)
+        GC = G @ self.C
+        Qc = self.Q + GC.T @ self.R @ GC
+        K = self._solve(schur.solve_observability, Qc)
+        J = float(np.sum(K * self.X0)) + self.penalty(G)  # tr(K X0), X0 symmetric
+        return _Point(G=G, schur=schur, K=K, J=J)
+
+    def _solve(self, solver, rhs):
+        self.lyapunov_solves += 1
+        return solver(rhs)
+
+    def complete(self, p: _Point) -> _Point:
+        """Fill in L, the gradient and the preconditioner at an (accepted) point."""
+        if p.g is not None:
+            return p
+        p.L = self._solve(p.schur.solve_controllability, self.X0)
+        p.N = self.R @ p.G @ self.C - self.B.T @ p.K
+        grad = 2.0 * p.N @ p.L @ self.C.T + self.W * p.G
+        p.g = grad.ravel()[self.idx]
+        p.H0 = self.metric(p.L, with_penalty=True)
+        try:
+            p.H0_chol = scipy.linalg.cho_factor(p.H0)
+        except np.linalg.LinAlgError:  # pragma: no cover - C L C^T is PD for checked inputs
+            p.H0_chol = scipy.linalg.cho_factor(p.H0 + 1e-12 * np.trace(p.H0) * np.eye(len(p.g)))
+        return p
+
+    def metric(self, L: np.ndarray, *, with_penalty: bool) -> np.ndarray:
+        """``H0[E] = 2 R E S (+ W o E)``, S = C L C^T, as a matrix on the free entries."""
+        S = self.C @ L @ self.C.T
+        m, r = self.free.shape
+        # vec in C order: (R E S)_ij = sum_kl R_ik E_kl S_lj  ->  H[(i,j),(k,l)] = R_ik S_lj
+        H = 2.0 * np.einsum("ik,lj->ijkl", self.R, S).reshape(m * r, m * r)
+        H = H[np.ix_(self.idx, self.idx)]
+        if with_penalty:
+            H[np.diag_indices_from(H)] += self.W.ravel()[self.idx]
+        return 0.5 * (H + H.T)
+
+    def hessp(self, p: _Point, v: np.ndarray) -> np.ndarray:
+        """Exact Hessian times ``v`` (two solves on the Schur form of ``p``)."""
+        E = self.to_gain(v)
+        EC = E @ self.C
+        # Ac^T dK + dK Ac + C^T E^T N + N^T E C = 0
+        NE = p.N.T @ EC
+        dK = self._solve(p.schur.solve_observability, NE + NE.T)
+        # Ac dL + dL Ac^T - (B E C L + L C^T E^T B^T) = 0
+        BECL = self.B @ EC @ p.L
+        dL = self._solve(p.schur.solve_controllability, -(BECL + BECL.T))
+        S = self.C @ p.L @ self.C.T
+        HE = 2.0 * (self.R @ E @ S - self.B.T @ dK @ p.L @ self.C.T + p.N @ dL @ self.C.T)
+        HE += self.W * E
+        return HE.ravel()[self.idx]
+
+    def stationarity(self, p: _Point) -> float:
+        """``g^T H0^-1 g / J``: predicted relative decrease of a full metric step."""
+        y = scipy.linalg.cho_solve(p.H0_chol, p.g)
+        return float(p.g @ y) / p.J
+
+
+# ------------------------------------------------------------------------------------------------
+# Validation
+# ------------------------------------------------------------------------------------------------
+def _validate(A, B, C, Q, R, X0, penalty, structure, G0):
+    A = as_float_array(A, "A", ndim=2)
+    n = A.shape[0]
+    A = as_float_array(A, "A", shape=(n, n))
+    B = as_float_array(B, "B", shape=(n, None))
+    C = as_float_array(C, "C", shape=(None, n))
+    m, r = B.shape[1], C.shape[0]
+    Q = check_positive_semidefinite(as_float_array(Q, "Q", shape=(n, n)), "Q")
+    R = check_positive_definite(as_float_array(R, "R", shape=(m, m)), "R")
+    X0 = check_positive_definite(as_float_array(X0, "X0", shape=(n, n)), "X0")
+    if np.linalg.matrix_rank(C) < r:
+        raise ValueError(f"C must have full row rank {r} (independent outputs), it has rank "
+                         f"{np.linalg.matrix_rank(C)}")
+    if penalty is None:
+        W = np.zeros((m, r))
+    else:
+        W = as_float_array(penalty, "penalty", shape=(m, r))
+        if np.any(W < 0):
+            raise ValueError("penalty weights must be non-negative")
+    if structure is None:
+        free = np.ones((m, r), dtype=bool)
+    else:
+        mask = np.asarray(structure)
+        if mask.shape != (m, r):
+            raise ShapeError(f"structure must have shape ({m}, {r}), got {mask.shape}")
+        if mask.dtype != bool and not np.all(np.isin(mask, (0, 1))):
+            raise ValueError("structure must be a boolean mask (True/1 = free entry)")
+        free = mask.astype(bool)
+        if not free.any():
+            raise ValueError("structure must leave at least one gain entry free")
+    if G0 is not None:
+        G0 = as_float_array(G0, "G0", shape=(m, r))
+        if np.any(G0[~free] != 0):
+            raise ValueError("G0 must be zero at the entries the structure holds at zero")
+    return A, B, C, Q, R, X0, W, free, G0
+
+
+def _balance(A, B, C, Q, X0):
+    """Scale the states by powers of 2 (``x = D x~``) so that ``A`` is balanced.
+
+    Structural models mix rotations and their rates, whose rows of ``A`` differ by ``omega^2``
+    (1e8 for the paper's beam); in balanced coordinates the Lyapunov solutions are accurate to
+    far more digits. ``J`` and ``G`` are unchanged: ``A~ = D^-1 A D``, ``B~ = D^-1 B``,
+    ``C~ = C D``, ``Q~ = D Q D``, ``X0~ = D^-1 X0 D^-1``. The powers of 2 make the scaling exact.
+    """
+    _, (d, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    inv = 1.0 / d
+    return (
+        A * np.outer(inv, d), B * inv[:, None], C * d[None, :], Q * np.outer(d, d),
+        X0 * np.outer(inv, inv), d,
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# Public API
+# ------------------------------------------------------------------------------------------------
+def output_feedback_cost(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, X0: np.ndarray,
+    G: np.ndarray, *, penalty: np.ndarray | None = None,
+) -> float:
+    """Cost ``J(G) = tr(K X0) + gamma(G)`` of Eqs. (54-55); ``inf`` when ``A - BGC`` is unstable.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+    C : (r, n) array_like
+    Q : (n, n) array_like, symmetric positive semidefinite
+    R : (m, m) array_like, symmetric positive definite
+    X0 : (n, n) array_like, symmetric positive definite (``E{x0 x0^T}``)
+    G : (m, r) array_like
+    penalty : (m, r) array_like, optional, keyword-only
+        Weights ``W`` of ``gamma(G) = 1/2 sum W_ij G_ij^2``.
+    """
+    A, B, C, Q, R, X0, W, free, G = _validate(A, B, C, Q, R, X0, penalty, None, G)
+    return _Problem(*_balance(A, B, C, Q, X0), R, W, free).point(G).J
+
+
+def optimal_output_feedback(
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    X0: np.ndarray,
+    *,
+    method: Method = "newton",
+    penalty: np.ndarray | None = None,
+    structure: np.ndarray | None = None,
+    G0: np.ndarray | None = None,
+    rtol: float = 1e-10,
+    maxiter: int | None = None,
+) -> OutputFeedbackResult:
+    """Optimal static output-feedback gain ``u = -G y`` minimizing Eq. (54).
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+        State matrix (Eq. 50).
+    B : (n, m) array_like
+        Input matrix (Eq. 51).
+    C : (r, n) array_like
+        Output matrix (Eq. 52), full row rank.
+    Q : (n, n) array_like
+        State weight, symmetric positive semidefinite (Table 3).
+    R : (m, m) array_like
+        Input weight, symmetric positive definite.
+    X0 : (n, n) array_like
+        Initial-state covariance ``E{x0 x0^T}``, symmetric positive definite.
+    method : {"newton", "moerder-calise"}, keyword-only
+        Trust-region Newton (default) or the paper's iteration (Eqs. 56-58).
+    penalty : (m, r) array_like, optional, keyword-only
+        Weights ``W >= 0`` of ``gamma(G) = 1/2 sum W_ij G_ij^2`` (Eq. 59 is
+        :func:`off_diagonal_penalty`).
+    structure : (m, r) array_like of bool, optional, keyword-only
+        ``True`` where ``G`` is free, ``False`` where it is held at zero.
+    G0 : (m, r) array_like, optional, keyword-only
+        Initial gain; it must stabilize ``A - B G0 C``. Default: zero when ``A`` is stable,
+        otherwise a gain from a stabilizing phase that minimizes the spectral abscissa.
+    rtol : float, keyword-only
+        Stopping tolerance on ``g^T H0^-1 g / J`` (see the module notes).
+    maxiter : int, optional, keyword-only
+        Iteration limit (default 200 for Newton, 20000 for Moerder-Calise).
+
+    Returns
+    -------
+    OutputFeedbackResult
+        ``converged=False`` (with the reason in ``message``) when the limit was reached; ``G``
+        always stabilizes ``A - BGC``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, NaN/inf, ``Q`` not symmetric PSD, ``R`` or ``X0`` not PD, ``C`` without full
+        row rank, an unknown method, or a ``G0`` that does not stabilize.
+    NoStabilizingGainError
+        ``A`` is unstable and no stabilizing gain of the structure was found.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [-1.0, -0.1]]); B = np.array([[0.0], [1.0]])
+    >>> C = np.array([[0.0, 1.0]])
+    >>> res = optimal_output_feedback(A, B, C, np.eye(2), np.eye(1), np.eye(2))
+    >>> res.converged, bool(res.G[0, 0] > 0)
+    (True, True)
+    """
+    check_choice(method, "method", METHODS)
+    if not (np.isfinite(rtol) and rtol > 0):
+        raise ValueError(f"rtol must be a positive number, got {rtol!r}")
+    A, B, C, Q, R, X0, W, free, G0 = _validate(A, B, C, Q, R, X0, penalty, structure, G0)
+    problem = _Problem(*_balance(A, B, C, Q, X0), R, W, free)
+    if G0 is None:
+        G0 = _initial_gain(problem)
+    start = problem.point(G0)
+    if start.schur is None:
+        raise ValueError("G0 must stabilize A - B G0 C; it does not")
+    if maxiter is None:
+        maxiter = 200 if method == "newton" else 20000
+    run = _newton if method == "newton" else _moerder_calise
+    point, iterations, history, converged, message = run(problem, start, rtol, maxiter)
+    problem.complete(point)
+    d = problem.d  # undo the balancing of the states: K = D^-1 K~ D^-1, L = D L~ D
+    return OutputFeedbackResult(
+        G=point.G,
+        J=point.J,
+        penalty_value=problem.penalty(point.G),
+        converged=converged,
+        message=message,
+        iterations=iterations,
+        lyapunov_solves=problem.lyapunov_solves,
+        schur_factorizations=problem.schur_factorizations,
+        K=point.K / np.outer(d, d),
+        L=point.L * np.outer(d, d),
+        gradient=problem.to_gain(point.g),
+        stationarity=problem.stationarity(point),
+        history=tuple(history),
+        method=method,
+        G0=G0,
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# Methods
+# ------------------------------------------------------------------------------------------------
+def _moerder_calise(problem: _Problem, p: _Point, rtol: float, maxiter: int):
+    """Eqs. (56-58): ``G <- G + alpha dG``, dG from Eq. (57) on the free entries."""
+    history = [p.J]
+    alpha = 1.0
+    for it in range(1, maxiter + 1):
+        problem.complete(p)
+        if problem.stationarity(p) <= rtol:
+            return p, it - 1, history, True, "stationarity below rtol"
+        # Eq. (57): dG = R^-1 [B^T K L C^T - gamma_G/2] (C L C^T)^-1 - G = -(2 R.S)^-1 g;
+        # with a structure, the same metric restricted to the free entries.
+        H_mc = problem.metric(p.L, with_penalty=False)
+        step = -scipy.linalg.solve(H_mc, p.g, assume_a="pos")
+        slope = float(p.g @ step)  # < 0: a descent direction
+        # alpha in (0, 1]: tried from twice the last accepted one (1 at the start), then halved
+        alpha = min(1.0, 2.0 * alpha)
+        while True:
+            trial = problem.point(problem.to_gain(problem.to_vector(p.G) + alpha * step))
+            if trial.schur is not None and trial.J <= p.J + 1e-4 * alpha * slope:
+                break
+            alpha *= 0.5
+            if alpha < 1e-14:
+                return p, it, history, False, "line search failed (no decrease along dG)"
+        p = trial
+        history.append(p.J)
+    problem.complete(p)
+    converged = problem.stationarity(p) <= rtol
+    return p, maxiter, history, converged, (
+        "stationarity below rtol" if converged else f"maxiter={maxiter} reached"
+    )
+
+
+def _steihaug(problem: _Problem, p: _Point, radius: float, forcing: float):
+    """Preconditioned Steihaug-CG for ``min g.s + s.H s / 2`` with ``|s|_H0 <= radius``.
+
+    Returns the step and ``s.H s`` (exact Hessian) for the predicted reduction.
+    """
+    g = p.g
+    M = p.H0
+
+    def precond(v):
+        return scipy.linalg.cho_solve(p.H0_chol, v)
+
+    def to_boundary(z, d):
+        # positive tau with |z + tau d|_M = radius
+        a = d @ M @ d
+        b = 2.0 * (z @ M @ d)
+        c = z @ M @ z - radius**2
+        return (-b + math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
+
+    z = np.zeros_like(g)
+    r = g.copy()  # residual of H z = -g: r = g + H z, so z.H z = z.(r - g)
+    y = precond(r)
+    ry = float(r @ y)
+    ry0 = ry
+    d = -y
+    for _ in range(max(2 * len(g), 10)):
+        Hd = problem.hessp(p, d)
+        dHd = float(d @ Hd)
+        if dHd <= 0 or (z + (ry / dHd) * d) @ M @ (z + (ry / dHd) * d) >= radius**2:
+            # negative curvature or leaving the region: stop on the boundary
+            tau = to_boundary(z, d)
+            s = z + tau * d
+            return s, float(z @ (r - g)) + 2 * tau * float(z @ Hd) + tau * tau * dHd
+        alpha = ry / dHd
+        z = z + alpha * d
+        r = r + alpha * Hd
+        y = precond(r)
+        ry_new = float(r @ y)
+        if ry_new <= forcing**2 * ry0:
+            break
+        d = -y + (ry_new / ry) * d
+        ry = ry_new
+    return z, float(z @ (r - g))
+
+
+def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
+    """Trust-region Newton-CG on the free entries (Nocedal and Wright, Alg. 4.1 with 7.2)."""
+    history = [p.J]
+    problem.complete(p)
+    radius = math.sqrt(problem.stationarity(p) * p.J)  # |metric step|_H0: start at that length
+    radius = max(radius, 1e-300)
+    for it in range(1, maxiter + 1):
+        sigma = problem.stationarity(p)
+        if sigma <= rtol:
+            return p, it - 1, history, True, "stationarity below rtol"
+        forcing = min(0.5, math.sqrt(sigma))
+        s, sHs = _steihaug(problem, p, radius, forcing)
+        predicted = -(float(p.g @ s) + 0.5 * sHs)
+        trial = problem.point(problem.to_gain(problem.to_vector(p.G) + s))
+        step_norm = math.sqrt(max(float(s @ p.H0 @ s), 0.0))
+        if trial.schur is None or not predicted > 0:
+            rho = -math.inf
+        else:
+            rho = (p.J - trial.J) / predicted
+        if rho < 0.25:
+            radius = 0.25 * step_norm
+        elif rho > 0.75 and step_norm >= 0.99 * radius:
+            radius = 2.0 * radius
+        if rho > 1e-4:
+            p = problem.complete(trial)
+            history.append(p.J)
+        elif radius <= 1e-14 * math.sqrt(p.J):
+            return p, it, history, False, "trust region collapsed (no decrease possible)"
+    converged = problem.stationarity(p) <= rtol
+    return p, maxiter, history, converged, (
+        "stationarity below rtol" if converged else f"maxiter={maxiter} reached"
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# Stabilizing phase
+# ------------------------------------------------------------------------------------------------
+def _initial_gain(problem: _Problem) -> np.ndarray:
+    """Zero if ``A`` is stable; otherwise minimize the spectral abscissa of ``A - BGC``."""
+    A, B, C = problem.A, problem.B, problem.C
+    n = A.shape[0]
+    G = np.zeros(problem.free.shape)
+    lam = np.linalg.eigvals(A)
+    if np.max(lam.real) < -problem.stable_tol:
+        return G
+    # Unstable modes that B cannot reach or C cannot see are beyond any output feedback (PBH).
+    for mu in lam[lam.real >= -problem.stable_tol]:
+        shifted = A - mu * np.eye(n)
+        if (np.linalg.matrix_rank(np.hstack([shifted, B])) < n
+                or np.linalg.matrix_rank(np.vstack([shifted, C])) < n):
+            raise NoStabilizingGainError(
+                f"A has an unstable mode (eigenvalue {mu:.4g}) that is uncontrollable from B or "
+                "unobservable from C: no output-feedback gain can stabilize it"
+            )
+    target = -1e-3 * max(1.0, float(np.max(np.abs(lam))))  # a margin, relative to |lambda|
+    scale = np.linalg.norm(A) / max(np.linalg.norm(B) * np.linalg.norm(C), 1e-300)
+    alpha = _abscissa(A - B @ G @ C)
+    for _ in range(2000):
+        if alpha < target:
+            return G
+        grad = _abscissa_gradient(A - B @ G @ C, B, C) * problem.free
+        gg = float(np.sum(grad * grad))
+        if gg == 0:
+            break
+        # linear prediction of the step that brings alpha to the target, then backtracking
+        t = min((alpha - 1.5 * target) / gg, 10.0 * scale / math.sqrt(gg))
+        for _ in range(60):
+            G_new = G - t * grad
+            alpha_new = _abscissa(A - B @ G_new @ C)
+            if alpha_new < alpha:
+                break
+            t *= 0.5
+        else:
+            break
+        G, alpha = G_new, alpha_new
+    if alpha < -problem.stable_tol:
+        return G
+    raise NoStabilizingGainError(
+        "A is unstable and no stabilizing output-feedback gain was found "
+        f"(spectral abscissa of A - BGC reached {alpha:.4g}, needs < 0)"
+    )
+
+
+def _abscissa(Ac: np.ndarray) -> float:
+    return float(np.max(np.linalg.eigvals(Ac).real))
+
+
+def _abscissa_gradient(Ac: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Gradient of Re(lambda_max(A - BGC)) w.r.t. G: -Re(conj(B^T w) (C v)^T / (w^H v))."""
+    lam, W, V = scipy.linalg.eig(Ac, left=True, right=True)
+    k = int(np.argmax(lam.real))
+    v, w = V[:, k], W[:, k]
+    b = B.T @ np.conj(w)
+    c = C @ v
+    return -np.real(np.outer(b, c) / (np.conj(w) @ v))
