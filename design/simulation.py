@@ -1,0 +1,150 @@
+"""Initial-condition time histories of the open and closed loop (Figs. 5-8).
+
+``x' = (A - B G C) x``, ``x(0) = x0``, sampled exactly: ``x_{k+1} = expm((A - BGC) dt) x_k``
+(no integration error, whatever the stiffness of the model). Outputs: the sensor voltages
+``y = C x``, the actuator voltages ``u = -G y`` and, optionally, physical quantities ``z = Z x``
+(e.g. the tip velocity from the beam model's recovery matrix,
+:meth:`ident.StructuralModel.recovery_outputs`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ident.validation import as_float_array
+
+__all__ = ["TimeResponse", "default_time_step", "initial_response", "settling_time"]
+
+
+@dataclass(frozen=True, eq=False)
+class TimeResponse:
+    """A sampled initial-condition response.
+
+    Attributes
+    ----------
+    t : (N,) ndarray
+        Time, s (``t = k dt``, not accumulated).
+    x : (N, n) ndarray
+        States.
+    y : (N, r) ndarray
+        Sensor outputs ``C x`` (V).
+    u : (N, m) ndarray
+        Actuator inputs ``-G y`` (V); zero for the open loop.
+    z : (N, p) ndarray
+        Extra outputs ``Z x`` (empty when none were asked for).
+    z_labels : tuple of str
+        Names of the extra outputs.
+    x0 : (n,) ndarray
+        The initial state.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    z: np.ndarray
+    z_labels: tuple[str, ...]
+    x0: np.ndarray
+
+    @property
+    def u_peak(self) -> np.ndarray:
+        """Peak ``|u|`` of each actuator (V)."""
+        return np.max(np.abs(self.u), axis=0)
+
+    @property
+    def u_rms(self) -> np.ndarray:
+        """RMS of each actuator input over the record (V)."""
+        return np.sqrt(np.mean(self.u**2, axis=0))
+
+
+def default_time_step(A: np.ndarray, *, samples_per_period: int = 20) -> float:
+    """A step resolving the fastest mode of ``A`` with ``samples_per_period`` samples."""
+    lam = np.linalg.eigvals(as_float_array(A, "A", ndim=2))
+    fastest = float(np.max(np.abs(lam)))
+    if fastest == 0:
+        raise ValueError("A has only zero eigenvalues: give dt explicitly")
+    return 2 * math.pi / (samples_per_period * fastest)
+
+
+def settling_time(A: np.ndarray, *, fraction: float = 0.01) -> float:
+    """Time for the slowest decaying mode of a stable ``A`` to fall to ``fraction`` (s)."""
+    lam = np.linalg.eigvals(as_float_array(A, "A", ndim=2))
+    slowest = float(np.max(lam.real))
+    if slowest >= 0:
+        raise ValueError("A is not stable: it has no settling time")
+    return math.log(1 / fraction) / -slowest
+
+
+def initial_response(
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    G: np.ndarray | None,
+    x0: np.ndarray,
+    *,
+    duration: float,
+    dt: float | None = None,
+    Z: np.ndarray | None = None,
+    z_labels: Sequence[str] | None = None,
+) -> TimeResponse:
+    """Free response from ``x0`` of the loop closed by ``u = -G y`` (open loop for ``G=None``).
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+    C : (r, n) array_like
+    G : (m, r) array_like or None
+        Gain; ``None`` (or zeros) for no control.
+    x0 : (n,) array_like
+        Initial state.
+    duration : float, keyword-only
+        Length of the record, s.
+    dt : float, optional, keyword-only
+        Sample interval, s (default :func:`default_time_step` of the closed loop).
+    Z : (p, n) array_like, optional, keyword-only
+        Extra output matrix (e.g. tip velocity).
+    z_labels : sequence of str, optional, keyword-only
+
+    Returns
+    -------
+    TimeResponse
+    """
+    A = as_float_array(A, "A", ndim=2)
+    n = A.shape[0]
+    A = as_float_array(A, "A", shape=(n, n))
+    B = as_float_array(B, "B", shape=(n, None))
+    C = as_float_array(C, "C", shape=(None, n))
+    m, r = B.shape[1], C.shape[0]
+    G = np.zeros((m, r)) if G is None else as_float_array(G, "G", shape=(m, r))
+    x0 = as_float_array(x0, "x0", shape=(n,))
+    Z = np.zeros((0, n)) if Z is None else as_float_array(Z, "Z", shape=(None, n))
+    labels = tuple(z_labels) if z_labels is not None else tuple(
+        f"z{i + 1}" for i in range(Z.shape[0])
+    )
+    if len(labels) != Z.shape[0]:
+        raise ValueError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    Ac = A - B @ G @ C
+    if dt is None:
+        dt = default_time_step(Ac)
+    if not (math.isfinite(dt) and 0 < dt <= duration):
+        raise ValueError(f"dt must be in (0, duration], got {dt!r}")
+    steps = round(duration / dt)
+    Phi = scipy.linalg.expm(Ac * dt)
+    x = np.empty((steps + 1, n))
+    x[0] = x0
+    PhiT = Phi.T
+    for k in range(steps):
+        x[k + 1] = x[k] @ PhiT
+    y = x @ C.T
+    return TimeResponse(
+        t=np.arange(steps + 1) * dt, x=x, y=y, u=-(y @ G.T), z=x @ Z.T, z_labels=labels,
+        x0=x0,
+    )

@@ -1,0 +1,114 @@
+"""Tables for people: gains and damping beside the paper's values, written as CSV and Markdown.
+
+Formatting only: the numbers come from :mod:`design.output_feedback` and :mod:`design.analysis`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ident.atomic import atomic_write_text
+
+__all__ = ["flatten_columns", "gain_comparison", "paper_comparison", "write_table"]
+
+
+def flatten_columns(table: pd.DataFrame) -> pd.DataFrame:
+    """Join MultiIndex columns ``(case, quantity)`` into ``"case quantity"``."""
+    if not isinstance(table.columns, pd.MultiIndex):
+        return table
+    out = table.copy()
+    out.columns = [" ".join(str(c) for c in col if str(c)) for col in table.columns]
+    return out
+
+
+def paper_comparison(
+    computed: pd.DataFrame, printed: pd.DataFrame, columns: Mapping[tuple[str, str], str]
+) -> pd.DataFrame:
+    """Computed damping table beside the printed one, with relative differences.
+
+    Parameters
+    ----------
+    computed : pandas.DataFrame
+        From :func:`design.analysis.damping_table` (MultiIndex columns ``(case, quantity)``).
+    printed : pandas.DataFrame
+        The paper's table as text (index or column ``mode``).
+    columns : mapping of (case, quantity) to str
+        Which printed column holds each computed column.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index ``mode``; for every mapped column three: ``"<case> <quantity>"``,
+        ``"<case> <quantity> paper"`` and ``"<case> <quantity> rel. diff [-]"``.
+    """
+    printed = printed.set_index("mode") if "mode" in printed.columns else printed
+    printed.index = printed.index.astype(int)
+    out = pd.DataFrame(index=computed.index)
+    for (case, quantity), source in columns.items():
+        value = computed[(case, quantity)]
+        paper = pd.to_numeric(printed[source].str.replace(",", ""), errors="raise")
+        paper = paper.reindex(value.index)
+        name = f"{case} {quantity}"
+        out[name] = value
+        out[f"{name} paper"] = paper
+        out[f"{name} rel. diff [-]"] = (value - paper) / paper
+    return out
+
+
+def gain_comparison(
+    computed: Mapping[str, np.ndarray], printed: Mapping[str, np.ndarray]
+) -> pd.DataFrame:
+    """Gains beside the paper's, element by element.
+
+    Parameters
+    ----------
+    computed, printed : mapping of str to (m, r) array_like
+        Case name to gain; only cases present in both are listed.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``case``, ``element``, ``G [V/V]``, ``G paper [V/V]``, ``rel. diff [-]``.
+    """
+    rows = []
+    for case, G in computed.items():
+        if case not in printed:
+            continue
+        G = np.asarray(G, dtype=float)
+        P = np.asarray(printed[case], dtype=float)
+        for (i, j), g in np.ndenumerate(G):
+            p = P[i, j]
+            rows.append({
+                "case": case,
+                "element": f"g{i + 1}{j + 1}",
+                "G [V/V]": g,
+                "G paper [V/V]": p,
+                "rel. diff [-]": (g - p) / p if p != 0 else (0.0 if g == 0 else np.inf),
+            })
+    return pd.DataFrame(rows)
+
+
+def write_table(
+    table: pd.DataFrame, folder: str | os.PathLike[str], stem: str, *, title: str = ""
+) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` and ``<stem>.md`` into ``folder`` (atomically, full precision in CSV).
+
+    Returns
+    -------
+    (pathlib.Path, pathlib.Path)
+        The CSV and Markdown paths.
+    """
+    folder = Path(folder)
+    flat = flatten_columns(table)
+    csv_path = folder / f"{stem}.csv"
+    md_path = folder / f"{stem}.md"
+    index = flat.index.name is not None  # a named index (e.g. "mode") is a column of the table
+    atomic_write_text(csv_path, flat.to_csv(float_format="%.10g", index=index))
+    heading = f"## {title}\n\n" if title else ""
+    atomic_write_text(md_path, heading + flat.to_markdown(floatfmt=".5g", index=index) + "\n")
+    return csv_path, md_path
