@@ -590,8 +590,10 @@ def _initial_gain(problem: _Problem) -> np.ndarray:
         if alpha < target:
             return G
         grad = _abscissa_gradient(A - B @ G @ C, B, C) * problem.free
+        if not np.all(np.isfinite(grad)):
+            break  # a defective (Jordan) rightmost eigenvalue: no gradient to follow
         gg = float(np.sum(grad * grad))
-        if gg == 0:
+        if not 0 < gg < np.inf:
             break
         # linear prediction of the step that brings alpha to the target, then backtracking
         t = min((alpha - 1.5 * target) / gg, 10.0 * scale / math.sqrt(gg))
@@ -623,4 +625,7 @@ def _abscissa_gradient(Ac: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarr
     v, w = V[:, k], W[:, k]
     b = B.T @ np.conj(w)
     c = C @ v
-    return -np.real(np.outer(b, c) / (np.conj(w) @ v))
+    wv = np.conj(w) @ v  # ~0 for a defective eigenvalue: the gradient is unbounded there
+    if abs(wv) <= 1e-10 * np.linalg.norm(w) * np.linalg.norm(v):
+        return np.full((B.shape[1], C.shape[0]), np.nan)
+    return -np.real(np.outer(b, c) / wv)
