@@ -1,0 +1,680 @@
+"""The a-priori finite element model of an active beam (the paper's Eqs. 16-28, 40-46).
+
+Hermite cubic Euler-Bernoulli elements with DOFs ``(w_{i-1}, theta_{i-1}, w_i, theta_i)``
+(Eq. 18), ``theta = w'`` (Eq. 21), and the consistent mass matrix. The paper's print of the
+element stiffness (Eq. 19) is garbled (see ERRATA.md); the standard matrices used here are
+
+.. math::
+
+    K^e = \\frac{EI}{L^3}\\begin{bmatrix} 12 & 6L & -12 & 6L \\\\ 6L & 4L^2 & -6L & 2L^2 \\\\
+    -12 & -6L & 12 & -6L \\\\ 6L & 2L^2 & -6L & 4L^2 \\end{bmatrix}, \\qquad
+    M^e = \\frac{\\rho A L}{420}\\begin{bmatrix} 156 & 22L & 54 & -13L \\\\
+    22L & 4L^2 & 13L & -3L^2 \\\\ 54 & 13L & 156 & -22L \\\\ -13L & -3L^2 & -22L & 4L^2
+    \\end{bmatrix}.
+
+:func:`build_fe` meshes a :class:`~ident.description.BeamDescription` (nodes at the ends, the
+segment joints and every patch edge, optionally refined) and returns a :class:`BeamFE` holding the
+per-element matrices and the DOF map, so that an element-level identification can scale element
+matrices (:meth:`BeamFE.assemble`). :func:`build_model` turns a description into the shared
+:class:`~ident.model.StructuralModel` (full, Guyan- or SEREP-reduced).
+
+Global DOF numbering: node i has ``w_i`` at ``2 i`` and ``theta_i`` at ``2 i + 1``; node 0 is at
+x = 0 (the left end). Constrained DOFs (clamped: w and theta; pinned: w) are removed; the
+remaining "free" DOFs keep this order.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+import scipy.sparse
+
+from .description import POSITION_RTOL, BeamDescription, Patch
+from .model import StructuralModel
+from .piezo import (
+    actuator_constant,
+    actuator_location_matrix,
+    sensor_constant,
+    sensor_location_matrix,
+)
+from .provenance import provenance_record
+from .reduction import NormalModes, SingularStiffnessError, guyan, normal_modes, serep
+from .validation import as_float_array, check_choice
+
+__all__ = [
+    "REDUCTIONS",
+    "BeamFE",
+    "PatchPlacement",
+    "beam_element_mass",
+    "beam_element_stiffness",
+    "build_fe",
+    "build_model",
+    "frequency_table",
+    "hermite_shape",
+    "patch_table",
+]
+
+REDUCTIONS = ("guyan", "serep", "none")
+Reduction = Literal["guyan", "serep", "none"]
+
+# Above this many free DOFs the modes are computed with the sparse shift-invert solver.
+SPARSE_MODES_ABOVE = 400
+
+
+# ---------------------------------------------------------------------------------------------
+# Element matrices
+# ---------------------------------------------------------------------------------------------
+def beam_element_stiffness(EI: np.ndarray | float, L: np.ndarray | float) -> np.ndarray:
+    """Euler-Bernoulli element stiffness matrices (the corrected Eq. 19).
+
+    Parameters
+    ----------
+    EI : float or (n_el,) array_like
+        Flexural rigidity, N m^2.
+    L : float or (n_el,) array_like
+        Element length, m.
+
+    Returns
+    -------
+    (n_el, 4, 4) ndarray (or (4, 4) for scalars)
+        On ``(w_a, theta_a, w_b, theta_b)``, N/m, N/rad, N m/rad.
+    """
+    EI_, L_ = np.broadcast_arrays(np.asarray(EI, float), np.asarray(L, float))
+    o, L1 = np.ones_like(L_), L_
+    k = np.stack([
+        np.stack([12 * o, 6 * L1, -12 * o, 6 * L1], -1),
+        np.stack([6 * L1, 4 * L1**2, -6 * L1, 2 * L1**2], -1),
+        np.stack([-12 * o, -6 * L1, 12 * o, -6 * L1], -1),
+        np.stack([6 * L1, 2 * L1**2, -6 * L1, 4 * L1**2], -1),
+    ], -2)
+    return (EI_ / L_**3)[..., None, None] * k
+
+
+def beam_element_mass(rhoA: np.ndarray | float, L: np.ndarray | float) -> np.ndarray:
+    """Consistent mass matrices of the Hermite cubic element.
+
+    Parameters
+    ----------
+    rhoA : float or (n_el,) array_like
+        Mass per length, kg/m.
+    L : float or (n_el,) array_like
+        Element length, m.
+
+    Returns
+    -------
+    (n_el, 4, 4) ndarray (or (4, 4) for scalars)
+        ``rho A L / 420 [...]`` on ``(w_a, theta_a, w_b, theta_b)``.
+    """
+    rhoA_, L_ = np.broadcast_arrays(np.asarray(rhoA, float), np.asarray(L, float))
+    o, L1 = np.ones_like(L_), L_
+    m = np.stack([
+        np.stack([156 * o, 22 * L1, 54 * o, -13 * L1], -1),
+        np.stack([22 * L1, 4 * L1**2, 13 * L1, -3 * L1**2], -1),
+        np.stack([54 * o, 13 * L1, 156 * o, -22 * L1], -1),
+        np.stack([-13 * L1, -3 * L1**2, -22 * L1, 4 * L1**2], -1),
+    ], -2)
+    return (rhoA_ * L_ / 420.0)[..., None, None] * m
+
+
+def hermite_shape(xi: float, L: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hermite cubic shape functions and their x-derivatives at ``xi = (x - x_a)/L``.
+
+    Returns
+    -------
+    N, dN : (4,) ndarray
+        ``w(x) = N @ (w_a, theta_a, w_b, theta_b)`` and ``w'(x) = dN @ (...)``.
+    """
+    N = np.array([
+        1 - 3 * xi**2 + 2 * xi**3, L * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
+        L * (xi**3 - xi**2),
+    ])
+    dN = np.array([
+        (-6 * xi + 6 * xi**2) / L, 1 - 4 * xi + 3 * xi**2, (6 * xi - 6 * xi**2) / L,
+        3 * xi**2 - 2 * xi,
+    ])
+    return N, dN
+
+
+# ---------------------------------------------------------------------------------------------
+# The FE model
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class PatchPlacement:
+    """Where a patch sits in the mesh, and its constants.
+
+    Attributes
+    ----------
+    patch : Patch
+    node_a, node_b : int
+        Nodes at its left and right edge.
+    elements : (k,) ndarray of int
+        Elements it covers.
+    sensor_lever_arm, actuator_lever_arm : (k,) ndarray
+        Distance h from the neutral axis to the bonded surface on each element, m (half the beam
+        thickness unless the patch stiffness shifts the neutral axis).
+    k_s : (k,) ndarray or None
+        Sensor constant (Eq. 7) on each element, V s/rad (the same on all for a uniform section).
+    k_d : (k,) ndarray or None
+        Actuator constant (Eq. 14) on each element, N m/V.
+    sensor_sign, actuator_sign : int
+        ``s p``: +1 top / -1 bottom surface times the wiring polarity.
+    """
+
+    patch: Patch
+    node_a: int
+    node_b: int
+    elements: np.ndarray
+    sensor_lever_arm: np.ndarray
+    actuator_lever_arm: np.ndarray
+    k_s: np.ndarray | None
+    k_d: np.ndarray | None
+    sensor_sign: int
+    actuator_sign: int
+
+
+@dataclass(frozen=True, eq=False)
+class BeamFE:
+    """Finite element model of a beam description in physical (free) DOFs.
+
+    Attributes
+    ----------
+    description : BeamDescription
+    x : (n_nodes,) ndarray
+        Node coordinates, m.
+    element_nodes : (n_el, 2) ndarray of int
+    element_length, EI, rhoA : (n_el,) ndarray
+        m, N m^2, kg/m (including the patches when the description asks for it).
+    element_stiffness, element_mass : (n_el, 4, 4) ndarray
+        Element matrices on ``(w_a, theta_a, w_b, theta_b)``.
+    element_dofs : (n_el, 4) ndarray of int
+        Global DOF indices (``2 node`` for w, ``2 node + 1`` for theta) of each element.
+    free_dofs : (n,) ndarray of int
+        Global indices of the unconstrained DOFs; the model's DOF j is ``free_dofs[j]``.
+    element_free_dofs : (n_el, 4) ndarray of int
+        Position of each element DOF among the free DOFs, -1 where constrained.
+    dof_labels : tuple of str
+        ``"w_i"`` / ``"theta_i"`` of the free DOFs.
+    K_support : (n, n) scipy.sparse.csr_array
+        Spring supports, not part of any element.
+    M_point : (n, n) scipy.sparse.csr_array
+        Point masses (consistent with the element shape functions), not part of any element.
+    K_s : (r, n) ndarray
+        Sensor location matrix on the free DOFs (Eq. 43).
+    K_D : (n, m) ndarray
+        Actuator location matrix on the free DOFs (Eq. 46).
+    output_rows : (p, n) ndarray
+        Translations at the measurement points, then at the right end (``"tip"``).
+    output_labels : tuple of str
+    placements : tuple of PatchPlacement
+    sensor_labels, actuator_labels : tuple of str
+    """
+
+    description: BeamDescription
+    x: np.ndarray
+    element_nodes: np.ndarray
+    element_length: np.ndarray
+    EI: np.ndarray
+    rhoA: np.ndarray
+    element_stiffness: np.ndarray
+    element_mass: np.ndarray
+    element_dofs: np.ndarray
+    free_dofs: np.ndarray
+    element_free_dofs: np.ndarray
+    dof_labels: tuple[str, ...]
+    K_support: scipy.sparse.csr_array
+    M_point: scipy.sparse.csr_array
+    K_s: np.ndarray
+    K_D: np.ndarray
+    output_rows: np.ndarray
+    output_labels: tuple[str, ...]
+    placements: tuple[PatchPlacement, ...]
+    sensor_labels: tuple[str, ...]
+    actuator_labels: tuple[str, ...]
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of nodes."""
+        return self.x.size
+
+    @property
+    def n_elements(self) -> int:
+        """Number of elements."""
+        return self.element_length.size
+
+    @property
+    def n_dof(self) -> int:
+        """Number of free DOFs."""
+        return self.free_dofs.size
+
+    @property
+    def rotation_dofs(self) -> np.ndarray:
+        """Positions of the free rotations among the free DOFs."""
+        return np.flatnonzero(self.free_dofs % 2 == 1)
+
+    @property
+    def translation_dofs(self) -> np.ndarray:
+        """Positions of the free translations among the free DOFs."""
+        return np.flatnonzero(self.free_dofs % 2 == 0)
+
+    def assemble(
+        self,
+        *,
+        sparse: bool = False,
+        stiffness_scale: np.ndarray | None = None,
+        mass_scale: np.ndarray | None = None,
+    ) -> tuple[np.ndarray | scipy.sparse.csr_array, np.ndarray | scipy.sparse.csr_array]:
+        """Assemble the global mass and stiffness matrices on the free DOFs.
+
+        Parameters
+        ----------
+        sparse : bool, keyword-only
+            Return ``scipy.sparse.csr_array`` (banded, for large meshes) instead of dense arrays.
+        stiffness_scale, mass_scale : (n_el,) array_like, optional, keyword-only
+            Factors on each element's matrix (element-level updating); the supports and point
+            masses are not scaled.
+
+        Returns
+        -------
+        M, K : (n, n) ndarray or csr_array
+            ``sum_e a_e M^e + M_point`` and ``sum_e b_e K^e + K_support``.
+        """
+        n_el = self.n_elements
+        a = np.ones(n_el) if mass_scale is None else as_float_array(
+            mass_scale, "mass_scale", shape=(n_el,)
+        )
+        b = np.ones(n_el) if stiffness_scale is None else as_float_array(
+            stiffness_scale, "stiffness_scale", shape=(n_el,)
+        )
+        d = self.element_free_dofs
+        rows = np.broadcast_to(d[:, :, None], (n_el, 4, 4))
+        cols = np.broadcast_to(d[:, None, :], (n_el, 4, 4))
+        keep = (rows >= 0) & (cols >= 0)
+        r, c = rows[keep], cols[keep]
+        m_data = (a[:, None, None] * self.element_mass)[keep]
+        k_data = (b[:, None, None] * self.element_stiffness)[keep]
+        n = self.n_dof
+        if sparse:
+            M = scipy.sparse.coo_array((m_data, (r, c)), shape=(n, n)).tocsr() + self.M_point
+            K = scipy.sparse.coo_array((k_data, (r, c)), shape=(n, n)).tocsr() + self.K_support
+            return M.tocsr(), K.tocsr()
+        M = self.M_point.toarray()
+        K = self.K_support.toarray()
+        np.add.at(M, (r, c), m_data)
+        np.add.at(K, (r, c), k_data)
+        return M, K
+
+    def shift(self) -> float:
+        """A negative shift for the sparse eigensolver, of the order of the first eigenvalue.
+
+        ``-min(EI) / (max(rhoA) L^4)`` (rad/s)^2: below every eigenvalue (so ``K - sigma M`` is
+        nonsingular even with rigid-body modes) and close enough for fast convergence.
+        """
+        return -float(self.EI.min() / (self.rhoA.max() * self.description.length**4))
+
+    def normal_modes(
+        self, n_modes: int, *, solver: Literal["auto", "dense", "sparse"] = "auto"
+    ) -> NormalModes:
+        """The lowest ``n_modes`` undamped modes of the full (unreduced) model.
+
+        Parameters
+        ----------
+        n_modes : int
+        solver : {"auto", "dense", "sparse"}, keyword-only
+            ``auto``: sparse shift-invert (``eigsh``) above ``SPARSE_MODES_ABOVE`` DOFs.
+        """
+        check_choice(solver, "solver", ("auto", "dense", "sparse"))
+        sparse = solver == "sparse" or (solver == "auto" and self.n_dof > SPARSE_MODES_ABOVE)
+        M, K = self.assemble(sparse=sparse)
+        return normal_modes(M, K, n_modes=n_modes, sigma=self.shift())
+
+
+def build_fe(description: BeamDescription) -> BeamFE:
+    """Mesh a beam description and build its element matrices, DOF map and piezo matrices.
+
+    Parameters
+    ----------
+    description : BeamDescription
+
+    Returns
+    -------
+    BeamFE
+    """
+    d = description
+    x = _mesh_nodes(d)
+    n_nodes = x.size
+    n_el = n_nodes - 1
+    element_nodes = np.stack([np.arange(n_el), np.arange(1, n_el + 1)], axis=1)
+    L = np.diff(x)
+    mid = 0.5 * (x[:-1] + x[1:])
+    seg_idx = np.searchsorted([s.end for s in d.segments], mid)
+    seg_idx = np.minimum(seg_idx, len(d.segments) - 1)
+    segs = [d.segments[i] for i in seg_idx]
+
+    covering = {"top": np.full(n_el, -1), "bottom": np.full(n_el, -1)}
+    nodes_of = []
+    for j, p in enumerate(d.patches):
+        a, b = _node_at(x, p.start, d.length), _node_at(x, p.end, d.length)
+        nodes_of.append((a, b))
+        for surface in p.surfaces:
+            covering[surface][a:b] = j
+    EI, rhoA, z_n = _sections(d, segs, covering)
+    thickness = np.array([s.thickness for s in segs])
+    lever = {"top": 0.5 * thickness - z_n, "bottom": 0.5 * thickness + z_n}
+
+    element_dofs = np.concatenate([2 * element_nodes[:, :1] + [0, 1],
+                                   2 * element_nodes[:, 1:] + [0, 1]], axis=1)
+    constrained = set(_constrained(d.left.type, 0)) | set(_constrained(d.right.type, n_nodes - 1))
+    free = np.array([k for k in range(2 * n_nodes) if k not in constrained], dtype=np.intp)
+    free_index = np.full(2 * n_nodes, -1, dtype=np.intp)
+    free_index[free] = np.arange(free.size)
+    labels = tuple(f"{'w' if k % 2 == 0 else 'theta'}_{k // 2}" for k in free)
+
+    placements, sensor_spans, actuator_spans = [], [], []
+    for p, (a, b) in zip(d.patches, nodes_of, strict=True):
+        els = np.arange(a, b)
+        h_s, h_a = lever[p.surface][els], lever[p.actuator_surface][els]
+        s_sign = (1 if p.surface == "top" else -1) * p.polarity
+        a_sign = (1 if p.actuator_surface == "top" else -1) * p.polarity
+        k_s = k_d = None
+        if p.has_sensor:
+            k_s = np.array([sensor_constant(
+                p.material, width=p.width, lever_arm=h, feedback_resistance=p.feedback_resistance
+            ) for h in h_s])
+            sensor_spans.append([
+                (2 * e + 1, 2 * e + 3, s_sign * k) for e, k in zip(els, k_s, strict=True)
+            ])
+        if p.has_actuator:
+            k_d = np.array([actuator_constant(p.material, width=p.width, lever_arm=h)
+                            for h in h_a])
+            actuator_spans.append([
+                (2 * e + 1, 2 * e + 3, a_sign * k) for e, k in zip(els, k_d, strict=True)
+            ])
+        placements.append(PatchPlacement(
+            patch=p, node_a=a, node_b=b, elements=els, sensor_lever_arm=h_s,
+            actuator_lever_arm=h_a, k_s=k_s, k_d=k_d, sensor_sign=s_sign, actuator_sign=a_sign,
+        ))
+    n_all = 2 * n_nodes
+    K_s = sensor_location_matrix(sensor_spans, n_all)[:, free]
+    K_D = actuator_location_matrix(actuator_spans, n_all)[free, :]
+
+    out_rows, out_labels = [], []
+    for mp in d.measurement_points:
+        out_rows.append(_interpolation_row(x, mp.position, n_all)[0])
+        out_labels.append(mp.name)
+    out_rows.append(_interpolation_row(x, d.length, n_all)[0])
+    out_labels.append("tip")
+    output_rows = np.array(out_rows)[:, free]
+
+    M_point = scipy.sparse.csr_array((n_all, n_all))
+    for pm in d.point_masses:
+        N, dN = _interpolation_row(x, pm.position, n_all)
+        M_point = M_point + scipy.sparse.csr_array(
+            pm.mass * np.outer(N, N) + pm.rotary_inertia * np.outer(dN, dN)
+        )
+    K_support = scipy.sparse.lil_array((n_all, n_all))
+    for boundary, node in ((d.left, 0), (d.right, n_nodes - 1)):
+        K_support[2 * node, 2 * node] = boundary.translational_stiffness
+        K_support[2 * node + 1, 2 * node + 1] = boundary.rotational_stiffness
+
+    return BeamFE(
+        description=d,
+        x=x,
+        element_nodes=element_nodes,
+        element_length=L,
+        EI=EI,
+        rhoA=rhoA,
+        element_stiffness=beam_element_stiffness(EI, L),
+        element_mass=beam_element_mass(rhoA, L),
+        element_dofs=element_dofs,
+        free_dofs=free,
+        element_free_dofs=free_index[element_dofs],
+        dof_labels=labels,
+        K_support=scipy.sparse.csr_array(K_support.tocsr()[free][:, free]),
+        M_point=scipy.sparse.csr_array(M_point[free][:, free]),
+        K_s=K_s,
+        K_D=K_D,
+        output_rows=output_rows,
+        output_labels=tuple(out_labels),
+        placements=tuple(placements),
+        sensor_labels=tuple(p.name for p in d.sensors),
+        actuator_labels=tuple(p.name for p in d.actuators),
+    )
+
+
+def _mesh_nodes(d: BeamDescription) -> np.ndarray:
+    """Nodes at the ends, segment joints and patch edges; intervals split to the maximum size."""
+    length = d.length
+    tol = POSITION_RTOL * length
+    key = sorted({0.0, length, *(s.end for s in d.segments),
+                  *(p.start for p in d.patches), *(p.end for p in d.patches)})
+    merged = [key[0]]
+    for xk in key[1:]:
+        if xk - merged[-1] > tol:
+            merged.append(xk)
+    merged[-1] = length
+    h_max = d.mesh.max_element_length
+    pieces = []
+    for xa, xb in itertools.pairwise(merged):
+        # the relative slack keeps an interval of exactly k * h_max at k elements
+        n = 1 if h_max is None else max(1, math.ceil((xb - xa) / h_max * (1 - 1e-9)))
+        pieces.append(np.linspace(xa, xb, n + 1)[:-1])
+    return np.append(np.concatenate(pieces), length)
+
+
+def _node_at(x: np.ndarray, pos: float, length: float) -> int:
+    i = int(np.argmin(np.abs(x - pos)))
+    if abs(x[i] - pos) > 2 * POSITION_RTOL * length:  # _mesh_nodes puts a node at every edge
+        raise RuntimeError(f"internal error: no node at patch edge x = {pos} m")
+    return i
+
+
+def _sections(d: BeamDescription, segs: list, covering: dict) -> tuple:
+    """Per element EI, rho A and the neutral-axis offset z_n (m, from the beam's mid-plane)."""
+    E = np.array([s.material.modulus for s in segs])
+    b = np.array([s.width for s in segs])
+    t = np.array([s.thickness for s in segs])
+    rho = np.array([s.material.density for s in segs])
+    EA, EAz, EI0 = E * b * t, np.zeros_like(E), E * b * t**3 / 12
+    rhoA = rho * b * t
+    layers = []
+    for surface, sign in (("top", 1.0), ("bottom", -1.0)):
+        for e in np.flatnonzero(covering[surface] >= 0):
+            p = d.patches[covering[surface][e]]
+            layers.append((e, sign, p))
+            if d.options.include_patch_mass:
+                rhoA[e] += p.material.density * p.width * p.thickness
+    z_n = np.zeros_like(E)
+    EI = EI0.copy()
+    if d.options.include_patch_stiffness and layers:
+        EA_tot, EAz = EA.copy(), EAz.copy()
+        for e, sign, p in layers:
+            zc = sign * (0.5 * t[e] + 0.5 * p.thickness)
+            EA_p = p.material.modulus * p.width * p.thickness
+            EA_tot[e] += EA_p
+            EAz[e] += EA_p * zc
+        z_n = EAz / EA_tot
+        # parallel-axis theorem about the composite neutral axis
+        EI = EI0 + EA * z_n**2
+        for e, sign, p in layers:
+            zc = sign * (0.5 * t[e] + 0.5 * p.thickness)
+            Y_p = p.material.modulus
+            EI[e] += Y_p * p.width * p.thickness**3 / 12 + Y_p * p.width * p.thickness * (
+                zc - z_n[e]
+            ) ** 2
+    return EI, rhoA, z_n
+
+
+def _constrained(kind: str, node: int) -> tuple[int, ...]:
+    return {"clamped": (2 * node, 2 * node + 1), "pinned": (2 * node,)}.get(kind, ())
+
+
+def _interpolation_row(x: np.ndarray, pos: float, n_all: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows giving w(pos) and w'(pos) from all global DOFs (Hermite interpolation)."""
+    e = int(np.clip(np.searchsorted(x, pos, side="right") - 1, 0, x.size - 2))
+    L = x[e + 1] - x[e]
+    N, dN = hermite_shape((pos - x[e]) / L, L)
+    row, drow = np.zeros(n_all), np.zeros(n_all)
+    row[2 * e:2 * e + 4] = N
+    drow[2 * e:2 * e + 4] = dN
+    return row, drow
+
+
+# ---------------------------------------------------------------------------------------------
+# The shared model
+# ---------------------------------------------------------------------------------------------
+def build_model(
+    description: BeamDescription,
+    *,
+    reduction: Reduction = "guyan",
+    n_modes: int | None = None,
+) -> StructuralModel:
+    """Build the :class:`~ident.model.StructuralModel` of a beam description.
+
+    Parameters
+    ----------
+    description : BeamDescription
+    reduction : {"guyan", "serep", "none"}, keyword-only
+        ``guyan``: condense all translations onto the rotations (the paper, Eq. 40); ``serep``:
+        reduce onto the rotations with the lowest modes; ``none``: all free DOFs.
+    n_modes : int, optional, keyword-only
+        SEREP only: modes used (default and maximum: the number of rotations).
+
+    Returns
+    -------
+    StructuralModel
+        ``M q'' + C q' + K q = -K_D u``, ``y = K_s q'``, ``z = T q``. DOF labels ``theta_i``
+        (and ``w_i`` without reduction); the recovery rows are every free physical DOF
+        (``w_i``, ``theta_i``), then the measurement points, then ``tip`` (translation at the
+        right end). Damping from the description's ``[damping]`` (none by default).
+        Provenance: project version, the description file's SHA-256, reduction and mesh.
+
+    Raises
+    ------
+    DescriptionError
+        The reduction needs a nonsingular stiffness block and the structure has rigid-body
+        modes (key ``boundary``), or the modal damping lists more ratios than the model has modes
+        (key ``damping.ratios``).
+    """
+    check_choice(reduction, "reduction", REDUCTIONS)
+    if n_modes is not None and reduction != "serep":
+        raise ValueError("n_modes applies to reduction='serep' only")
+    fe = build_fe(description)
+    M, K = fe.assemble()
+    C = np.zeros_like(M)
+    retained = fe.rotation_dofs
+    if reduction == "none":
+        T = np.eye(fe.n_dof)
+        parts = (M, C, K, fe.K_s, fe.K_D, fe.output_rows)
+        retained = np.arange(fe.n_dof)
+    else:
+        try:
+            if reduction == "guyan":
+                red = guyan(M, C, K, fe.K_s, fe.K_D, retained=retained, recovery=fe.output_rows)
+            else:
+                red = serep(M, C, K, fe.K_s, fe.K_D, retained=retained, n_modes=n_modes,
+                            recovery=fe.output_rows)
+        except SingularStiffnessError as exc:
+            raise description.error(
+                "boundary", f"the structure has rigid-body modes (left {description.left.type}, "
+                f"right {description.right.type}): {exc}; add a support or spring, or use "
+                "reduction 'serep' or 'none'"
+            ) from exc
+        T = red.T
+        parts = (red.M, red.C, red.K, red.K_s, red.K_D, red.recovery)
+    M_r, C_r, K_r, K_s, K_D, R = parts
+    C_r = _damping(description, M_r, K_r)
+    recovery = np.vstack([T, R])
+    model = StructuralModel(
+        M=M_r, C=C_r, K=K_r, K_s=K_s, K_D=K_D, recovery=recovery,
+        dof_labels=tuple(fe.dof_labels[i] for i in retained),
+        recovery_labels=fe.dof_labels + fe.output_labels,
+        sensor_labels=fe.sensor_labels,
+        actuator_labels=fe.actuator_labels,
+        units={
+            "q": "rad" if reduction != "none" else "m (w_*), rad (theta_*)",
+            "y": "V", "u": "V", "z": "m (w_*, measurement points, tip), rad (theta_*)",
+            "x": "m", "t": "s",
+        },
+        provenance=_provenance(description, fe, reduction, n_modes),
+    )
+    return model
+
+
+def _damping(d: BeamDescription, M: np.ndarray, K: np.ndarray) -> np.ndarray:
+    if d.damping.model == "rayleigh":
+        return d.damping.alpha * M + d.damping.beta * K
+    if d.damping.model == "modal":
+        zeta = np.asarray(d.damping.ratios)
+        if zeta.size > M.shape[0]:
+            raise d.error(
+                "damping.ratios", f"lists {zeta.size} damping ratios, the model has "
+                f"{M.shape[0]} modes"
+            )
+        modes = normal_modes(M, K, n_modes=zeta.size)
+        # C = M Phi diag(2 zeta omega) Phi^T M gives Phi^T C Phi = diag(2 zeta omega)
+        MPhi = M @ modes.phi
+        C = MPhi @ np.diag(2 * zeta * modes.omega) @ MPhi.T
+        return 0.5 * (C + C.T)
+    return np.zeros_like(M)
+
+
+def _provenance(d: BeamDescription, fe: BeamFE, reduction: str, n_modes: int | None) -> dict:
+    record = provenance_record()
+    record["inputs"]["beam"] = {"path": d.source, "sha256": d.sha256}
+    record["command"] = "build_model"
+    serep_modes = (n_modes or int(fe.rotation_dofs.size)) if reduction == "serep" else None
+    record["reduction"] = {
+        "method": reduction,
+        "retained": "rotations" if reduction != "none" else "all free DOFs",
+        "n_modes": serep_modes,
+    }
+    record["mesh"] = {
+        "n_elements": fe.n_elements, "n_nodes": fe.n_nodes, "x_nodes [m]": fe.x.tolist(),
+    }
+    record["options"] = {
+        "include_patch_mass": d.options.include_patch_mass,
+        "include_patch_stiffness": d.options.include_patch_stiffness,
+        "damping": d.damping.model,
+    }
+    return record
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+# ---------------------------------------------------------------------------------------------
+def patch_table(fe: BeamFE) -> pd.DataFrame:
+    """One row per patch: role, extent, nodes and constants.
+
+    Columns: ``name``, ``role``, ``surface``, ``x_a [m]``, ``x_b [m]``, ``nodes``,
+    ``k_s [V s/rad]``, ``k_d [N m/V]`` (the element average for a non-uniform section; NaN where
+    the patch has no sensor or actuator).
+    """
+    rows = []
+    for pl in fe.placements:
+        p = pl.patch
+        rows.append({
+            "name": p.name, "role": p.role, "surface": p.surface,
+            "x_a [m]": fe.x[pl.node_a], "x_b [m]": fe.x[pl.node_b],
+            "nodes": f"{pl.node_a}-{pl.node_b}",
+            "k_s [V s/rad]": float(np.mean(pl.k_s)) if pl.k_s is not None else np.nan,
+            "k_d [N m/V]": float(np.mean(pl.k_d)) if pl.k_d is not None else np.nan,
+        })
+    columns = ["name", "role", "surface", "x_a [m]", "x_b [m]", "nodes", "k_s [V s/rad]",
+               "k_d [N m/V]"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def frequency_table(model: StructuralModel, *, n_modes: int | None = None) -> pd.DataFrame:
+    """Undamped natural frequencies of a model: columns ``mode``, ``omega [rad/s]``, ``f [Hz]``."""
+    modes = normal_modes(model.M, model.K, n_modes=n_modes)
+    return pd.DataFrame({
+        "mode": np.arange(1, modes.omega.size + 1),
+        "omega [rad/s]": modes.omega,
+        "f [Hz]": modes.f,
+    })
+

@@ -1,0 +1,299 @@
+"""Reduction of a second-order model to retained coordinates: Guyan (Eq. 40) and SEREP.
+
+Both reductions are a transformation ``q_full = T q_r`` applied by congruence,
+
+.. math::
+
+    M_r = T^T M T, \\quad C_r = T^T C T, \\quad K_r = T^T K T, \\quad
+    K_{s,r} = K_s T, \\quad K_{D,r} = T^T K_D,
+
+and the recovery matrix of every physical DOF is ``T`` itself (rows of further outputs, such as
+translations at measurement points, are ``R T`` for their full-model rows R). The paper condenses
+the five translations of its test beam, whose shear forces vanish in the control force vector
+(Eq. 28), and keeps the rotations (Eq. 40).
+
+- **Guyan** (static condensation): ``T = [I; -K_oo^-1 K_or]`` on (retained, omitted) DOFs. The
+  reduced static stiffness is exact; it needs a nonsingular ``K_oo``.
+- **SEREP** (System Equivalent Reduction Expansion Process, O'Callahan, Avitabile and Riemer,
+  IMAC 1989): ``T = Phi Phi_r^+`` for the first modes Phi of (K, M) and their rows Phi_r at the
+  retained DOFs. The reduced model has exactly those modes' frequencies, and its mode shapes are
+  the full ones at the retained DOFs.
+
+References
+----------
+R. J. Guyan, "Reduction of stiffness and mass matrices", AIAA Journal 3(2), 1965, p. 380.
+J. O'Callahan, P. Avitabile, R. Riemer, "System equivalent reduction expansion process (SEREP)",
+Proc. 7th IMAC, 1989, pp. 29-37.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+
+from .validation import ShapeError, as_float_array, check_symmetric
+
+__all__ = [
+    "NormalModes",
+    "ReducedModel",
+    "SingularStiffnessError",
+    "guyan",
+    "normal_modes",
+    "serep",
+]
+
+# Cholesky pivot of K_oo, squared, below this fraction of its largest diagonal entry: singular.
+# A rigid-body motion inside the omitted DOFs gives a pivot at the rounding level (~1e-16); the
+# translational block of a supported beam keeps pivots of the order of its diagonal.
+SINGULAR_PIVOT_RTOL = 1e-10
+
+
+class SingularStiffnessError(ValueError):
+    """The stiffness block to be condensed is singular (rigid-body motion of the omitted DOFs)."""
+
+
+@dataclass(frozen=True, eq=False)
+class NormalModes:
+    """Undamped normal modes of (K, M), sorted by frequency.
+
+    Attributes
+    ----------
+    omega : (k,) ndarray
+        Natural frequencies, rad/s (rigid-body modes: 0; round-off below 0 is clipped).
+    phi : (n, k) ndarray
+        Mode shapes, mass-normalized (``phi^T M phi = I``).
+    lam : (k,) ndarray
+        Eigenvalues omega^2 as computed (rad/s)^2, not clipped.
+    """
+
+    omega: np.ndarray
+    phi: np.ndarray
+    lam: np.ndarray
+
+    @property
+    def f(self) -> np.ndarray:
+        """Natural frequencies, Hz."""
+        return self.omega / (2 * np.pi)
+
+
+def normal_modes(
+    M: np.ndarray | scipy.sparse.sparray,
+    K: np.ndarray | scipy.sparse.sparray,
+    *,
+    n_modes: int | None = None,
+    sigma: float = 0.0,
+) -> NormalModes:
+    """The lowest undamped modes of ``K phi = omega^2 M phi``.
+
+    Parameters
+    ----------
+    M, K : (n, n) ndarray or scipy.sparse matrix
+        Mass (positive definite) and stiffness (positive semidefinite). Dense input is solved by
+        ``scipy.linalg.eigh``; sparse input by ``scipy.sparse.linalg.eigsh`` in shift-invert mode
+        about ``sigma``.
+    n_modes : int, optional, keyword-only
+        How many modes (all for dense input by default; required for sparse input).
+    sigma : float, keyword-only
+        Shift for the sparse solver, (rad/s)^2. ``K - sigma M`` must be nonsingular: with
+        rigid-body modes use a negative shift of the order of the first flexible eigenvalue.
+
+    Returns
+    -------
+    NormalModes
+    """
+    n = M.shape[0]
+    if n_modes is None:
+        if scipy.sparse.issparse(M):
+            raise ValueError("n_modes is required for sparse matrices")
+        n_modes = n
+    if not 1 <= n_modes <= n:
+        raise ValueError(f"n_modes must be in 1..{n}, got {n_modes}")
+    if scipy.sparse.issparse(M) or scipy.sparse.issparse(K):
+        if n_modes >= n - 1:
+            raise ValueError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
+        Ms = scipy.sparse.csc_array(M)
+        Ks = scipy.sparse.csc_array(K)
+        lam, phi = scipy.sparse.linalg.eigsh(Ks, k=n_modes, M=Ms, sigma=sigma, which="LM")
+        order = np.argsort(lam)
+        lam, phi = lam[order], phi[:, order]
+        # eigsh returns M-orthonormal vectors already; normalize again against round-off
+        phi = phi / np.sqrt(np.einsum("ik,ik->k", phi, Ms @ phi))
+    else:
+        lam, phi = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
+    return NormalModes(omega=np.sqrt(np.clip(lam, 0.0, None)), phi=phi, lam=lam)
+
+
+@dataclass(frozen=True, eq=False)
+class ReducedModel:
+    """A model reduced to retained coordinates ``q_r`` with ``q_full = T q_r``.
+
+    Attributes
+    ----------
+    method : {"guyan", "serep"}
+    retained : (n_r,) ndarray of int
+        Indices of the retained DOFs in the full model.
+    T : (n, n_r) ndarray
+        Transformation, also the recovery matrix of every full-model DOF (identity rows at the
+        retained DOFs for Guyan and for square SEREP).
+    M, C, K : (n_r, n_r) ndarray
+        Reduced mass, damping and stiffness (symmetric).
+    K_s : (r, n_r) ndarray
+        Reduced sensor location matrix ``K_s T``.
+    K_D : (n_r, m) ndarray
+        Reduced actuator location matrix ``T^T K_D``.
+    recovery : (p, n_r) ndarray
+        ``R T`` for the full-model output rows R given to the reduction (empty if none).
+    """
+
+    method: str
+    retained: np.ndarray
+    T: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    K_s: np.ndarray
+    K_D: np.ndarray
+    recovery: np.ndarray
+
+
+def _inputs(M, C, K, K_s, K_D, retained, recovery):
+    M = check_symmetric(as_float_array(M, "M", ndim=2), "M")
+    n = M.shape[0]
+    C = check_symmetric(as_float_array(C, "C", shape=(n, n)), "C")
+    K = check_symmetric(as_float_array(K, "K", shape=(n, n)), "K")
+    K_s = as_float_array(K_s, "K_s", shape=(None, n))
+    K_D = as_float_array(K_D, "K_D", shape=(n, None))
+    R = np.zeros((0, n)) if recovery is None else as_float_array(
+        recovery, "recovery", shape=(None, n)
+    )
+    idx = np.asarray(retained)
+    if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
+        raise ShapeError(f"retained must be a non-empty 1-d sequence of DOF indices, got {idx!r}")
+    if np.any(idx < 0) or np.any(idx >= n) or np.unique(idx).size != idx.size:
+        raise ValueError(f"retained must be distinct DOF indices in 0..{n - 1}")
+    return M, C, K, K_s, K_D, idx.astype(np.intp), R
+
+
+def _congruence(method, idx, T, M, C, K, K_s, K_D, R) -> ReducedModel:
+    def sym(A):
+        B = T.T @ A @ T
+        return 0.5 * (B + B.T)
+
+    return ReducedModel(
+        method=method, retained=idx, T=T, M=sym(M), C=sym(C), K=sym(K), K_s=K_s @ T,
+        K_D=T.T @ K_D, recovery=R @ T,
+    )
+
+
+def guyan(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    K_s: np.ndarray,
+    K_D: np.ndarray,
+    *,
+    retained: Sequence[int] | np.ndarray,
+    recovery: np.ndarray | None = None,
+) -> ReducedModel:
+    """Guyan (static) condensation onto the retained DOFs, Eq. (40).
+
+    Parameters
+    ----------
+    M, C, K : (n, n) array_like
+        Full-model mass, damping and stiffness.
+    K_s : (r, n) array_like
+    K_D : (n, m) array_like
+    retained : sequence of int, keyword-only
+        DOFs kept (the paper: the rotations); all others are condensed.
+    recovery : (p, n) array_like, optional, keyword-only
+        Further full-model output rows (translations at measurement points) to carry along.
+
+    Returns
+    -------
+    ReducedModel
+        With ``T = [I; -K_oo^-1 K_or]``; ``K_r = K_rr - K_ro K_oo^-1 K_or`` is the exact static
+        stiffness at the retained DOFs.
+
+    Raises
+    ------
+    SingularStiffnessError
+        ``K_oo`` is singular: the omitted DOFs can move as a rigid body with the retained ones
+        held (a free-free beam's translation when the rotations are retained).
+    """
+    M, C, K, K_s, K_D, idx, R = _inputs(M, C, K, K_s, K_D, retained, recovery)
+    n = M.shape[0]
+    omitted = np.setdiff1d(np.arange(n), idx)
+    T = np.zeros((n, idx.size))
+    T[idx, np.arange(idx.size)] = 1.0
+    if omitted.size:
+        K_oo = K[np.ix_(omitted, omitted)]
+        try:
+            factor = scipy.linalg.cho_factor(K_oo)
+        except np.linalg.LinAlgError as exc:
+            raise SingularStiffnessError(
+                "the condensed stiffness block K_oo is not positive definite (rigid-body "
+                "motion of the omitted DOFs); Guyan condensation needs it nonsingular"
+            ) from exc
+        pivots = np.diag(factor[0]) ** 2
+        if pivots.min() <= SINGULAR_PIVOT_RTOL * np.max(np.diag(K_oo)):
+            raise SingularStiffnessError(
+                "the condensed stiffness block K_oo is singular (rigid-body motion of the "
+                "omitted DOFs); Guyan condensation needs it nonsingular"
+            )
+        # Eq. (40): omitted DOFs follow the retained ones statically, q_o = -K_oo^-1 K_or q_r
+        T[omitted] = -scipy.linalg.cho_solve(factor, K[np.ix_(omitted, idx)])
+    return _congruence("guyan", idx, T, M, C, K, K_s, K_D, R)
+
+
+def serep(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    K_s: np.ndarray,
+    K_D: np.ndarray,
+    *,
+    retained: Sequence[int] | np.ndarray,
+    n_modes: int | None = None,
+    recovery: np.ndarray | None = None,
+) -> ReducedModel:
+    """SEREP reduction onto the retained DOFs with the lowest ``n_modes`` modes.
+
+    Parameters
+    ----------
+    M, C, K, K_s, K_D : as for :func:`guyan`
+    retained : sequence of int, keyword-only
+    n_modes : int, optional, keyword-only
+        Modes used (default: as many as retained DOFs, which gives a nonsingular reduced mass).
+        With fewer modes the reduced matrices have rank ``n_modes``.
+    recovery : (p, n) array_like, optional, keyword-only
+
+    Returns
+    -------
+    ReducedModel
+        With ``T = Phi (Phi_r)^+``; the reduced model's eigenpairs are the full model's first
+        ``n_modes`` frequencies with shapes ``Phi_r``. Rigid-body modes are allowed.
+
+    Raises
+    ------
+    ValueError
+        More modes than retained DOFs, or the modes are not independent at the retained DOFs.
+    """
+    M, C, K, K_s, K_D, idx, R = _inputs(M, C, K, K_s, K_D, retained, recovery)
+    n_modes = idx.size if n_modes is None else int(n_modes)
+    if not 1 <= n_modes <= idx.size:
+        raise ValueError(f"n_modes must be in 1..{idx.size} (the retained DOFs), got {n_modes}")
+    phi = normal_modes(M, K, n_modes=n_modes).phi
+    phi_r = phi[idx]
+    s = np.linalg.svd(phi_r, compute_uv=False)
+    if s[-1] <= 1e-10 * s[0]:
+        raise ValueError(
+            "the modes are not independent at the retained DOFs (Phi_r is rank deficient); "
+            "retain other DOFs or use fewer modes"
+        )
+    T = phi @ np.linalg.pinv(phi_r)
+    return _congruence("serep", idx, T, M, C, K, K_s, K_D, R)
