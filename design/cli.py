@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
 
 import ident.cli
 from ident.provenance import package_version
@@ -33,6 +36,42 @@ def build_parser() -> argparse.ArgumentParser:
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     """Register the design subcommands."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="regenerate the paper's Tables 4-7 and Figs. 5-8",
+        description="Regenerate Tables 4-7 (beside the printed values, with relative "
+        "differences) and Figs. 5-8 of the paper from the data files, into an output folder.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--data", type=Path, default=None,
+                   help="folder of the paper's data files (default: data/paper)")
+    p.add_argument("--beam-model", type=Path, default=None,
+                   help="model file (piezo beam -o) of the beam in Table 2 coordinates, "
+                   "for the tip velocity in Figs. 5-7")
+    p.add_argument("--nu", type=float, default=None,
+                   help="off-diagonal penalty weight of Eq. 59 for Table 5 (default 1e17)")
+    p.add_argument("--duration", type=float, default=0.25, help="time history length, s")
+    p.set_defaults(func=_reproduce)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from ident.model import StructuralModel
+
+    from .reproduce import DEFAULT_NU, reproduce_paper, write_reproduction
+    from .tables import flatten_columns
+
+    beam = StructuralModel.load(args.beam_model) if args.beam_model is not None else None
+    result = reproduce_paper(
+        data_dir=args.data, beam=beam, nu=DEFAULT_NU if args.nu is None else args.nu,
+        duration=args.duration,
+    )
+    written = write_reproduction(result, args.out)
+    with pd.option_context("display.width", 200, "display.max_columns", 30,
+                           "display.float_format", "{:.5g}".format):
+        for name, table in result.tables.items():
+            print(f"\n{name}\n{flatten_columns(table).to_string()}")
+    print(f"\nwrote {len(written)} files to {args.out}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
