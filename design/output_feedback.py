@@ -485,62 +485,82 @@ def _moerder_calise(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     )
 
 
-def _steihaug(problem: _Problem, p: _Point, radius: float, forcing: float):
-    """Preconditioned Steihaug-CG for ``min g.s + s.H s / 2`` with ``|s|_H0 <= radius``.
+class _SteihaugPath:
+    """Preconditioned Steihaug-CG for ``min g.s + s.H s / 2`` subject to ``|s|_H0 <= radius``.
 
-    Returns the step and ``s.H s`` (exact Hessian) for the predicted reduction.
+    The CG iterates do not depend on the radius -- only where the path is cut does -- so the
+    path is kept: after a rejected step the smaller region is cut from the same path, with no
+    new Hessian products (Nocedal and Wright, Alg. 7.2, preconditioned).
     """
-    g = p.g
-    M = p.H0
 
-    def precond(v):
-        return scipy.linalg.cho_solve(p.H0_chol, v)
+    def __init__(self, problem: _Problem, p: _Point):
+        self.problem, self.p = problem, p
+        self.g = p.g
+        y = scipy.linalg.cho_solve(p.H0_chol, self.g)
+        self.z = [np.zeros_like(self.g)]
+        self.r = [self.g.copy()]  # r_k = g + H z_k, so z_k.H z_k = z_k.(r_k - g)
+        self.ry = [float(self.g @ y)]
+        self.d = [-y]
+        self.Hd: list[np.ndarray] = []
+        self.max_steps = max(2 * len(self.g), 10)
 
-    def to_boundary(z, d):
-        # positive tau with |z + tau d|_M = radius
-        a = d @ M @ d
-        b = 2.0 * (z @ M @ d)
-        c = z @ M @ z - radius**2
-        return (-b + math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
+    def _extend(self) -> None:
+        k = len(self.Hd)
+        Hd = self.problem.hessp(self.p, self.d[k])
+        self.Hd.append(Hd)
+        dHd = float(self.d[k] @ Hd)
+        if dHd <= 0:
+            return  # negative curvature: the path ends on the boundary along d_k
+        alpha = self.ry[k] / dHd
+        self.z.append(self.z[k] + alpha * self.d[k])
+        self.r.append(self.r[k] + alpha * Hd)
+        y = scipy.linalg.cho_solve(self.p.H0_chol, self.r[-1])
+        self.ry.append(float(self.r[-1] @ y))
+        self.d.append(-y + (self.ry[-1] / self.ry[k]) * self.d[k])
 
-    z = np.zeros_like(g)
-    r = g.copy()  # residual of H z = -g: r = g + H z, so z.H z = z.(r - g)
-    y = precond(r)
-    ry = float(r @ y)
-    ry0 = ry
-    d = -y
-    for _ in range(max(2 * len(g), 10)):
-        Hd = problem.hessp(p, d)
-        dHd = float(d @ Hd)
-        if dHd <= 0 or (z + (ry / dHd) * d) @ M @ (z + (ry / dHd) * d) >= radius**2:
-            # negative curvature or leaving the region: stop on the boundary
-            tau = to_boundary(z, d)
-            s = z + tau * d
-            return s, float(z @ (r - g)) + 2 * tau * float(z @ Hd) + tau * tau * dHd
-        alpha = ry / dHd
-        z = z + alpha * d
-        r = r + alpha * Hd
-        y = precond(r)
-        ry_new = float(r @ y)
-        if ry_new <= forcing**2 * ry0:
-            break
-        d = -y + (ry_new / ry) * d
-        ry = ry_new
-    return z, float(z @ (r - g))
+    def _model(self, k: int) -> tuple[np.ndarray, float]:
+        return self.z[k], float(self.z[k] @ (self.r[k] - self.g))
+
+    def step(self, radius: float, forcing: float) -> tuple[np.ndarray, float]:
+        """The step for this region and CG forcing term, and its ``s.H s``."""
+        M = self.p.H0
+        if self.ry[0] <= 0:
+            return self._model(0)
+        k = 0
+        while True:
+            if k == len(self.Hd):
+                if k >= self.max_steps:
+                    return self._model(k)
+                self._extend()
+            z, d, Hd = self.z[k], self.d[k], self.Hd[k]
+            dHd = float(d @ Hd)
+            inside = dHd > 0 and self.z[k + 1] @ M @ self.z[k + 1] < radius**2
+            if not inside:
+                # negative curvature or leaving the region: stop on the boundary along d_k,
+                # tau > 0 with |z + tau d|_M = radius
+                a, b, c = d @ M @ d, 2.0 * (z @ M @ d), z @ M @ z - radius**2
+                tau = (-b + math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
+                zHz = float(z @ (self.r[k] - self.g))
+                return z + tau * d, zHz + 2 * tau * float(z @ Hd) + tau * tau * dHd
+            if self.ry[k + 1] <= forcing**2 * self.ry[0]:
+                return self._model(k + 1)
+            k += 1
 
 
 def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     """Trust-region Newton-CG on the free entries (Nocedal and Wright, Alg. 4.1 with 7.2)."""
     history = [p.J]
     problem.complete(p)
-    radius = math.sqrt(problem.stationarity(p) * p.J)  # |metric step|_H0: start at that length
+    # First region: the metric (Moerder-Calise) step, but no longer than sqrt(J) in the H0
+    # norm -- beyond that the quadratic model would predict a decrease larger than J itself.
+    radius = min(math.sqrt(problem.stationarity(p) * p.J), math.sqrt(p.J))
     radius = max(radius, 1e-300)
+    path = _SteihaugPath(problem, p)
     for it in range(1, maxiter + 1):
         sigma = problem.stationarity(p)
         if sigma <= rtol:
             return p, it - 1, history, True, "stationarity below rtol"
-        forcing = min(0.5, math.sqrt(sigma))
-        s, sHs = _steihaug(problem, p, radius, forcing)
+        s, sHs = path.step(radius, forcing=min(0.5, math.sqrt(sigma)))
         predicted = -(float(p.g @ s) + 0.5 * sHs)
         trial = problem.point(problem.to_gain(problem.to_vector(p.G) + s))
         step_norm = math.sqrt(max(float(s @ p.H0 @ s), 0.0))
@@ -553,7 +573,10 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
         elif rho > 0.75 and step_norm >= 0.99 * radius:
             radius = 2.0 * radius
         if rho > 1e-4:
+            if rho > 0.5 and sigma > 1e-2:
+                trial = _extrapolate(problem, p, s, trial)
             p = problem.complete(trial)
+            path = _SteihaugPath(problem, p)
             history.append(p.J)
         elif radius <= 1e-14 * math.sqrt(p.J):
             return p, it, history, False, "trust region collapsed (no decrease possible)"
@@ -561,6 +584,23 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     return p, maxiter, history, converged, (
         "stationarity below rtol" if converged else f"maxiter={maxiter} reached"
     )
+
+
+def _extrapolate(problem: _Problem, p: _Point, s: np.ndarray, trial: _Point) -> _Point:
+    """Far from the optimum, try 2s, 4s, ... along a good Newton step while J keeps falling.
+
+    Far from the minimizer J behaves like a sum of 1 / damping terms, on which a Newton step
+    moves only part of the way; one doubling costs one Schur form and one solve, against several
+    solves for a new Newton step. Stops at the first doubling that does not lower J.
+    """
+    theta = problem.to_vector(p.G)
+    best = trial
+    for k in range(1, 7):
+        candidate = problem.point(problem.to_gain(theta + 2.0**k * s))
+        if candidate.schur is None or not candidate.J < best.J:
+            break
+        best = candidate
+    return best
 
 
 # ------------------------------------------------------------------------------------------------
