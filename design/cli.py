@@ -45,9 +45,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--data", type=Path, default=None,
                    help="folder of the paper's data files (default: data/paper)")
-    p.add_argument("--beam-model", type=Path, default=None,
-                   help="model file (piezo beam -o) of the beam in Table 2 coordinates, "
-                   "for the tip velocity in Figs. 5-7")
+    beam = p.add_mutually_exclusive_group()
+    beam.add_argument("--beam", type=Path, default=None,
+                      help="beam description (TOML) in the Table 2 coordinates, for the tip "
+                      "velocity and the initial deflection of Figs. 5-8 "
+                      "(default: data/beam/paper_beam.toml)")
+    beam.add_argument("--beam-model", type=Path, default=None,
+                      help="the same as a model file (piezo beam -o)")
     p.add_argument("--nu", type=float, default=None,
                    help="off-diagonal penalty weight of Eq. 59 for Table 5 (default 1e17)")
     p.add_argument("--duration", type=float, default=0.25, help="time history length, s")
@@ -57,10 +61,22 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 def _reproduce(args: argparse.Namespace) -> int:
     from ident.model import StructuralModel
 
-    from .reproduce import DEFAULT_NU, reproduce_paper, write_reproduction
+    from .reproduce import (
+        DEFAULT_NU,
+        default_beam_description,
+        reproduce_paper,
+        write_reproduction,
+    )
     from .tables import flatten_columns
 
-    beam = StructuralModel.load(args.beam_model) if args.beam_model is not None else None
+    if args.beam_model is not None:
+        beam = StructuralModel.load(args.beam_model)
+    else:
+        from ident.beam import build_model
+        from ident.description import load_description
+
+        path = args.beam if args.beam is not None else default_beam_description()
+        beam = build_model(load_description(path), reduction="guyan")
     result = reproduce_paper(
         data_dir=args.data, beam=beam, nu=DEFAULT_NU if args.nu is None else args.nu,
         duration=args.duration,

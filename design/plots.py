@@ -21,7 +21,7 @@ from ident.validation import check_choice
 
 from .simulation import TimeResponse
 
-__all__ = ["plot_damping", "plot_response", "save_figure"]
+__all__ = ["figure_png", "plot_damping", "plot_response", "save_figure"]
 
 _QUANTITIES = ("z", "y", "u")
 _YLABEL = {"z": "{label}", "y": "sensor output {label} [V]", "u": "actuator input {label} [V]"}
@@ -108,8 +108,13 @@ def plot_damping(table: pd.DataFrame, *, ax: Axes | None = None) -> list[BarCont
     return bars
 
 
-def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> None:
-    """Save ``fig`` as PNG (atomically: rendered in memory, then renamed into place)."""
+def figure_png(fig: Figure, *, dpi: int = 150) -> bytes:
+    """``fig`` rendered as PNG bytes."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> None:
+    """Save ``fig`` as PNG (atomically: rendered in memory, then renamed into place)."""
+    atomic_write_bytes(path, figure_png(fig, dpi=dpi))

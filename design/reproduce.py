@@ -30,18 +30,24 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ident.atomic import atomic_write_text
+from ident.atomic import atomic_write_bytes
 from ident.model import StructuralModel
 from ident.provenance import package_version
 
 from .analysis import damping_table
 from .output_feedback import off_diagonal_penalty, optimal_output_feedback, output_feedback_cost
 from .paper import PaperExample, load_paper_example
-from .plots import plot_response, save_figure
+from .plots import figure_png, plot_response
 from .simulation import TimeResponse, initial_response
-from .tables import flatten_columns, gain_comparison, paper_comparison, write_table
+from .tables import flatten_columns, gain_comparison, paper_comparison, render_table
 
-__all__ = ["ReproduceResult", "paper_initial_state", "reproduce_paper", "write_reproduction"]
+__all__ = [
+    "ReproduceResult",
+    "default_beam_description",
+    "paper_initial_state",
+    "reproduce_paper",
+    "write_reproduction",
+]
 
 DEFAULT_NU = 1e17
 _T6 = {
@@ -62,6 +68,11 @@ class ReproduceResult:
     figures: dict[str, Figure]
     responses: dict[str, TimeResponse]
     record: dict
+
+
+def default_beam_description() -> Path:
+    """``data/beam/paper_beam.toml`` of the source tree: the paper's test beam."""
+    return Path(__file__).resolve().parents[1] / "data" / "beam" / "paper_beam.toml"
 
 
 def paper_initial_state(example: PaperExample, beam: StructuralModel | None) -> tuple:
@@ -197,7 +208,7 @@ def reproduce_paper(
         "nu": nu,
         "duration [s]": duration,
         "initial state": x0_text,
-        "beam model": dict(beam.provenance) if beam is not None else None,
+        "beam model": beam.provenance_dict() if beam is not None else None,
         "designs": {
             f"G({c})": {"J": r.J, "iterations": r.iterations,
                         "lyapunov_solves": r.lyapunov_solves, "converged": r.converged}
@@ -214,23 +225,29 @@ def reproduce_paper(
 
 
 def write_reproduction(result: ReproduceResult, out: str | os.PathLike[str]) -> list[Path]:
-    """Write ``table4..7.csv/.md``, ``fig5..8.png`` and ``provenance.json`` into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write ``table4..7.csv/.md``, ``fig5..8.png`` and ``provenance.json`` into ``out``.
+
+    Every file is rendered in memory first; only then are they written (each atomically), so an
+    error while rendering leaves nothing behind.
+    """
     titles = {
         "table4": "Table 4: optimal gains (R = I, X0 = I)",
         "table5": "Table 5: penalized (nu) and suppressed off-diagonal gains, Q(a)",
         "table6": "Table 6: frequency and damping, no control and G(a)",
         "table7": "Table 7: frequency and damping, G_p(a) and G_s(a)",
     }
-    written: list[Path] = []
+    files: dict[str, bytes] = {}
     for name, table in result.tables.items():
-        written.extend(write_table(table, out, name, title=titles.get(name, "")))
+        csv_text, md_text = render_table(table, title=titles.get(name, ""))
+        files[f"{name}.csv"] = csv_text.encode()
+        files[f"{name}.md"] = md_text.encode()
     for name, fig in result.figures.items():
-        path = out / f"{name}.png"
-        save_figure(fig, path)
-        written.append(path)
-    path = out / "provenance.json"
-    atomic_write_text(path, json.dumps(result.record, indent=2, sort_keys=True) + "\n")
-    written.append(path)
+        files[f"{name}.png"] = figure_png(fig)
+    files["provenance.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, data in files.items():
+        atomic_write_bytes(out / name, data)
+        written.append(out / name)
     return written

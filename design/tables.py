@@ -14,7 +14,13 @@ import pandas as pd
 
 from ident.atomic import atomic_write_text
 
-__all__ = ["flatten_columns", "gain_comparison", "paper_comparison", "write_table"]
+__all__ = [
+    "flatten_columns",
+    "gain_comparison",
+    "paper_comparison",
+    "render_table",
+    "write_table",
+]
 
 
 def flatten_columns(table: pd.DataFrame) -> pd.DataFrame:
@@ -93,10 +99,20 @@ def gain_comparison(
     return pd.DataFrame(rows)
 
 
+def render_table(table: pd.DataFrame, *, title: str = "") -> tuple[str, str]:
+    """CSV (full precision) and Markdown text of a table; a named index is a column."""
+    flat = flatten_columns(table)
+    index = flat.index.name is not None  # a named index (e.g. "mode") is a column of the table
+    csv_text = flat.to_csv(float_format="%.10g", index=index)
+    heading = f"## {title}\n\n" if title else ""
+    md_text = heading + flat.to_markdown(floatfmt=".5g", index=index) + "\n"
+    return csv_text, md_text
+
+
 def write_table(
     table: pd.DataFrame, folder: str | os.PathLike[str], stem: str, *, title: str = ""
 ) -> tuple[Path, Path]:
-    """Write ``<stem>.csv`` and ``<stem>.md`` into ``folder`` (atomically, full precision in CSV).
+    """Write ``<stem>.csv`` and ``<stem>.md`` into ``folder`` (atomically).
 
     Returns
     -------
@@ -104,11 +120,8 @@ def write_table(
         The CSV and Markdown paths.
     """
     folder = Path(folder)
-    flat = flatten_columns(table)
-    csv_path = folder / f"{stem}.csv"
-    md_path = folder / f"{stem}.md"
-    index = flat.index.name is not None  # a named index (e.g. "mode") is a column of the table
-    atomic_write_text(csv_path, flat.to_csv(float_format="%.10g", index=index))
-    heading = f"## {title}\n\n" if title else ""
-    atomic_write_text(md_path, heading + flat.to_markdown(floatfmt=".5g", index=index) + "\n")
+    csv_text, md_text = render_table(table, title=title)
+    csv_path, md_path = folder / f"{stem}.csv", folder / f"{stem}.md"
+    atomic_write_text(csv_path, csv_text)
+    atomic_write_text(md_path, md_text)
     return csv_path, md_path

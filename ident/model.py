@@ -216,6 +216,10 @@ class StructuralModel:
             return np.hstack([self.recovery, Z])
         return np.hstack([Z, self.recovery])
 
+    def provenance_dict(self) -> dict:
+        """The provenance as plain (mutable, JSON-serializable) dicts and lists."""
+        return _thaw(self.provenance)
+
     def replace(self, **changes: Any) -> StructuralModel:
         """A copy with the given fields replaced (validated again)."""
         fields = {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import pytest
 
 from design.cli import main
 from design.paper import default_data_dir
+from ident.provenance import file_sha256
 
 
 def test_reproduce_writes_tables_and_figures(tmp_path, capsys):
@@ -23,6 +25,13 @@ def test_reproduce_writes_tables_and_figures(tmp_path, capsys):
         assert f"fig{k}.png" in names
         assert (out / f"fig{k}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "provenance.json" in names
+    record = json.loads((out / "provenance.json").read_text())
+    assert record["inputs"]["table2_A.csv"]["sha256"] == file_sha256(
+        default_data_dir() / "table2_A.csv"
+    )
+    # the shipped beam description gives the tip velocity and the pluck initial state
+    assert record["initial state"].startswith("pluck")
+    assert record["beam model"]["inputs"]
     t6 = pd.read_csv(out / "table6.csv")
     # one row per mode; printed values beside computed ones, relative differences below 1 %
     assert len(t6) == 5
