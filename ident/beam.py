@@ -43,7 +43,7 @@ from .piezo import (
     sensor_location_matrix,
 )
 from .provenance import provenance_record
-from .reduction import NormalModes, SingularStiffnessError, guyan, normal_modes, serep
+from .reduction import NormalModes, ReductionError, guyan, normal_modes, serep
 from .validation import as_float_array, check_choice
 
 __all__ = [
@@ -556,9 +556,10 @@ def build_model(
     Raises
     ------
     DescriptionError
-        The reduction needs a nonsingular stiffness block and the structure has rigid-body
-        modes (key ``boundary``), or the modal damping lists more ratios than the model has modes
-        (key ``damping.ratios``).
+        The structure has rigid-body modes that the reduction cannot represent (key
+        ``boundary``): Guyan needs a nonsingular translational stiffness block, SEREP onto the
+        rotations cannot see a rigid translation; or the modal damping lists more ratios than
+        the model has modes (key ``damping.ratios``).
     """
     check_choice(reduction, "reduction", REDUCTIONS)
     if n_modes is not None and reduction != "serep":
@@ -578,11 +579,12 @@ def build_model(
             else:
                 red = serep(M, C, K, fe.K_s, fe.K_D, retained=retained, n_modes=n_modes,
                             recovery=fe.output_rows)
-        except SingularStiffnessError as exc:
+        except ReductionError as exc:
             raise description.error(
                 "boundary", f"the structure has rigid-body modes (left {description.left.type}, "
-                f"right {description.right.type}): {exc}; add a support or spring, or use "
-                "reduction 'serep' or 'none'"
+                f"right {description.right.type}) that the {reduction} reduction onto the "
+                f"rotations cannot represent: {exc}; add a support or a spring, or use "
+                "reduction 'none'"
             ) from exc
         T = red.T
         parts = (red.M, red.C, red.K, red.K_s, red.K_D, red.recovery)

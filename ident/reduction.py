@@ -41,6 +41,7 @@ from .validation import ShapeError, as_float_array, check_symmetric
 __all__ = [
     "NormalModes",
     "ReducedModel",
+    "ReductionError",
     "SingularStiffnessError",
     "guyan",
     "normal_modes",
@@ -53,7 +54,11 @@ __all__ = [
 SINGULAR_PIVOT_RTOL = 1e-10
 
 
-class SingularStiffnessError(ValueError):
+class ReductionError(ValueError):
+    """The model cannot be reduced onto the retained DOFs."""
+
+
+class SingularStiffnessError(ReductionError):
     """The stiffness block to be condensed is singular (rigid-body motion of the omitted DOFs)."""
 
 
@@ -280,8 +285,11 @@ def serep(
 
     Raises
     ------
+    ReductionError
+        The modes are not independent at the retained DOFs (e.g. a rigid translation when only
+        rotations are retained).
     ValueError
-        More modes than retained DOFs, or the modes are not independent at the retained DOFs.
+        More modes than retained DOFs.
     """
     M, C, K, K_s, K_D, idx, R = _inputs(M, C, K, K_s, K_D, retained, recovery)
     n_modes = idx.size if n_modes is None else int(n_modes)
@@ -291,9 +299,10 @@ def serep(
     phi_r = phi[idx]
     s = np.linalg.svd(phi_r, compute_uv=False)
     if s[-1] <= 1e-10 * s[0]:
-        raise ValueError(
-            "the modes are not independent at the retained DOFs (Phi_r is rank deficient); "
-            "retain other DOFs or use fewer modes"
+        raise ReductionError(
+            "the modes are not independent at the retained DOFs (Phi_r is rank deficient, "
+            "e.g. a rigid translation seen by no retained rotation); retain other DOFs or use "
+            "fewer modes"
         )
     T = phi @ np.linalg.pinv(phi_r)
     return _congruence("serep", idx, T, M, C, K, K_s, K_D, R)
