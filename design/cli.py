@@ -58,6 +58,44 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_reproduce)
 
 
+    p = subparsers.add_parser(
+        "design",
+        help="optimal output-feedback gains for every case of a design file on a model",
+        description="Design a gain for every case (Q, R, X0, penalty, structure) of a design "
+        "file on a model file, and write gains, damping table, time histories and figures.",
+    )
+    p.add_argument("model", type=Path, help="model file (piezo beam -o, piezo identify -o)")
+    p.add_argument("--design", type=Path, default=None,
+                   help="design file (TOML; default: the paper's cases, "
+                   "data/design/paper_cases.toml)")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.set_defaults(func=_design)
+
+
+def _design(args: argparse.Namespace) -> int:
+    from ident.model import StructuralModel
+
+    from .cases import default_design_file, load_design_file
+    from .study import design_study, write_study
+
+    model = StructuralModel.load(args.model)
+    design = load_design_file(args.design if args.design is not None else default_design_file())
+    study = design_study(model, design)
+    written = write_study(study, args.out)
+    _print_tables({"damping": study.damping})
+    print(f"\nwrote {len(written)} files to {args.out}")
+    return 0
+
+
+def _print_tables(tables: dict[str, pd.DataFrame]) -> None:
+    from .tables import flatten_columns
+
+    with pd.option_context("display.width", 200, "display.max_columns", 30,
+                           "display.float_format", "{:.5g}".format):
+        for name, table in tables.items():
+            print(f"\n{name}\n{flatten_columns(table).to_string()}")
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from ident.model import StructuralModel
 
@@ -67,7 +105,6 @@ def _reproduce(args: argparse.Namespace) -> int:
         reproduce_paper,
         write_reproduction,
     )
-    from .tables import flatten_columns
 
     if args.beam_model is not None:
         beam = StructuralModel.load(args.beam_model)
@@ -82,10 +119,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         duration=args.duration,
     )
     written = write_reproduction(result, args.out)
-    with pd.option_context("display.width", 200, "display.max_columns", 30,
-                           "display.float_format", "{:.5g}".format):
-        for name, table in result.tables.items():
-            print(f"\n{name}\n{flatten_columns(table).to_string()}")
+    _print_tables(result.tables)
     print(f"\nwrote {len(written)} files to {args.out}")
     return 0
 

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ident.atomic import atomic_write_bytes
+from ident.atomic import atomic_write_files
 from ident.model import StructuralModel
 from ident.provenance import package_version
 
@@ -38,7 +38,7 @@ from .analysis import damping_table
 from .output_feedback import off_diagonal_penalty, optimal_output_feedback, output_feedback_cost
 from .paper import PaperExample, load_paper_example
 from .plots import figure_png, plot_response
-from .simulation import TimeResponse, initial_response
+from .simulation import TimeResponse, initial_response, pluck_state
 from .tables import flatten_columns, gain_comparison, paper_comparison, render_table
 
 __all__ = [
@@ -90,10 +90,7 @@ def paper_initial_state(example: PaperExample, beam: StructuralModel | None) -> 
     """
     n = example.A.shape[0] // 2
     if beam is not None and beam.n_dof == n and "tip" in beam.recovery_labels:
-        t = np.asarray(beam.recovery[beam.recovery_labels.index("tip")])
-        theta = np.linalg.solve(beam.K, t)  # static rotations under a unit tip force
-        theta *= 1e-3 / float(t @ theta)  # scaled to a 1 mm tip deflection
-        x0 = np.concatenate([theta, np.zeros(n)])
+        x0 = pluck_state(beam, tip_label="tip", deflection=1e-3)
         Z = beam.recovery_outputs(quantity="velocity")[[beam.recovery_labels.index("tip")]]
         return x0, Z, ("tip velocity [m/s]",), "pluck: static 1 mm tip deflection, from rest"
     x0 = np.concatenate([np.full(n, 1e-3), np.zeros(n)])
@@ -244,10 +241,4 @@ def write_reproduction(result: ReproduceResult, out: str | os.PathLike[str]) -> 
     for name, fig in result.figures.items():
         files[f"{name}.png"] = figure_png(fig)
     files["provenance.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, data in files.items():
-        atomic_write_bytes(out / name, data)
-        written.append(out / name)
-    return written
+    return atomic_write_files(out, files)

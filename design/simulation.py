@@ -16,9 +16,16 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ident.model import StructuralModel
 from ident.validation import as_float_array
 
-__all__ = ["TimeResponse", "default_time_step", "initial_response", "settling_time"]
+__all__ = [
+    "TimeResponse",
+    "default_time_step",
+    "initial_response",
+    "pluck_state",
+    "settling_time",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +67,28 @@ class TimeResponse:
     def u_rms(self) -> np.ndarray:
         """RMS of each actuator input over the record (V)."""
         return np.sqrt(np.mean(self.u**2, axis=0))
+
+
+def pluck_state(
+    model: StructuralModel, *, tip_label: str = "tip", deflection: float = 1e-3
+) -> np.ndarray:
+    """Initial state ``(q, q') = (q_s, 0)``: released from rest from a static tip deflection.
+
+    ``q_s = K^-1 t^T F`` with ``t`` the recovery row of ``tip_label`` (the generalized force of a
+    tip force ``F`` is ``t^T F``), scaled so that the tip deflects by ``deflection`` (m).
+
+    Raises
+    ------
+    ValueError
+        The model has no recovery row ``tip_label``.
+    """
+    if tip_label not in model.recovery_labels:
+        rows = ", ".join(model.recovery_labels)
+        raise ValueError(f"the model has no recovery row {tip_label!r} (it has {rows})")
+    t = np.asarray(model.recovery[model.recovery_labels.index(tip_label)])
+    q = np.linalg.solve(model.K, t)  # static deflection under a unit tip force
+    q *= deflection / float(t @ q)
+    return np.concatenate([q, np.zeros(model.n_dof)])
 
 
 def default_time_step(A: np.ndarray, *, samples_per_period: int = 20) -> float:

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_files", "atomic_write_text"]
 
 
 @contextlib.contextmanager
@@ -62,3 +62,17 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_output(path, "w") as fh:
         fh.write(text)
+
+
+def atomic_write_files(
+    folder: str | os.PathLike[str], files: dict[str, bytes]
+) -> list[Path]:
+    """Write already rendered files (name to bytes) into ``folder`` (created), each atomically.
+
+    Render everything first and call this last: an error while rendering then leaves nothing.
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        atomic_write_bytes(out / name, data)
+    return [out / name for name in files]
