@@ -62,7 +62,9 @@ __all__ = [
 REDUCTIONS = ("guyan", "serep", "none")
 Reduction = Literal["guyan", "serep", "none"]
 
-# Above this many free DOFs the modes are computed with the sparse shift-invert solver.
+# Above this many free DOFs the modes are computed with the sparse shift-invert solver
+# (benchmarks/bench_beam.py: for 10 modes the two are even at a few hundred DOFs, the sparse one
+# is 100 times faster at 2,000).
 SPARSE_MODES_ABOVE = 400
 
 
@@ -307,6 +309,33 @@ class BeamFE:
         np.add.at(M, (r, c), m_data)
         np.add.at(K, (r, c), k_data)
         return M, K
+
+    def global_element_matrices(self, kind: Literal["mass", "stiffness"]) -> list:
+        """Each element's matrix placed on the free DOFs (for element-level updating).
+
+        Parameters
+        ----------
+        kind : {"mass", "stiffness"}
+
+        Returns
+        -------
+        list of (n, n) scipy.sparse.csr_array
+            ``M_e`` or ``K_e`` of every element, with the constrained rows and columns dropped:
+            ``sum_e a_e M_e + M_point`` is ``assemble(mass_scale=a)[0]``. In reduced coordinates
+            use ``T.T @ K_e @ T`` with the reduction's T.
+        """
+        check_choice(kind, "kind", ("mass", "stiffness"))
+        mats = self.element_mass if kind == "mass" else self.element_stiffness
+        n = self.n_dof
+        out = []
+        for d, m in zip(self.element_free_dofs, mats, strict=True):
+            keep = d >= 0
+            r = np.repeat(d[keep], keep.sum())
+            c = np.tile(d[keep], keep.sum())
+            out.append(scipy.sparse.csr_array(
+                (m[np.ix_(keep, keep)].ravel(), (r, c)), shape=(n, n)
+            ))
+        return out
 
     def shift(self) -> float:
         """A negative shift for the sparse eigensolver, of the order of the first eigenvalue.

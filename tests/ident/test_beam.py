@@ -228,6 +228,12 @@ def test_element_scaling_assembles_linearly(paper_raw):
         K2[ix] += b[e] * fe.element_stiffness[e][np.ix_(keep, keep)]
     np.testing.assert_allclose(M, M2, rtol=1e-14, atol=0)
     np.testing.assert_allclose(K, K2, rtol=1e-14, atol=0)
+    # the per-element global matrices give the same sums
+    M_e, K_e = fe.global_element_matrices("mass"), fe.global_element_matrices("stiffness")
+    np.testing.assert_allclose(sum(ai * m.toarray() for ai, m in zip(a, M_e, strict=True)), M,
+                               rtol=1e-13, atol=1e-16 * np.abs(M).max())
+    np.testing.assert_allclose(sum(bi * k.toarray() for bi, k in zip(b, K_e, strict=True)), K,
+                               rtol=1e-13, atol=1e-16 * np.abs(K).max())
     Ms, Ks = fe.assemble(sparse=True, mass_scale=a, stiffness_scale=b)
     np.testing.assert_allclose(Ms.toarray(), M, rtol=1e-14)
     np.testing.assert_allclose(Ks.toarray(), K, rtol=1e-14)
