@@ -449,6 +449,8 @@ def parse_description(
     for mat_name in materials:
         mat = r.table(materials[mat_name], f"materials.{mat_name}", required=True)
         r.keys(mat, f"materials.{mat_name}", {*_PIEZO_KEYS, "description"})
+        if "description" in mat:
+            r.string(mat, f"materials.{mat_name}", "description")
     segments = _segments(r, top, materials)
     length = segments[-1].end
     boundary = r.table(top.get("boundary"), "boundary", required=True)
@@ -511,6 +513,10 @@ def _segments(r: _Reader, top: Mapping, materials: Mapping) -> tuple[Segment, ..
             thickness=r.positive(seg, key, "thickness"), material=material,
         ))
         x += seg_len
+    for i, seg in enumerate(out):
+        if seg.length <= POSITION_RTOL * x:
+            raise r.error(f"segments[{i}].length", f"{seg.length:g} m is too short for a beam "
+                          f"of {x:g} m")
     return tuple(out)
 
 
@@ -572,6 +578,8 @@ def _patches(
         role = r.choice(tbl, key, "role", PATCH_ROLES)
         start = r.number(tbl, key, "position", minimum=0.0)
         p_len = r.positive(tbl, key, "length")
+        if p_len <= tol:
+            raise r.error(f"{key}.length", f"{p_len:g} m is too short for a beam of {length:g} m")
         if start + p_len > length + tol:
             raise r.error(
                 key, f"patch off the beam: it spans x = {start:g} .. {start + p_len:g} m, "
@@ -828,7 +836,7 @@ class _Reader:
                 raise self.error(self._join(path, key), "missing")
             return default
         value = tbl[key]
-        if not isinstance(value, str) or (key != "description" and not value.strip()):
+        if not isinstance(value, str) or not value.strip():
             raise self.error(self._join(path, key), f"must be a non-empty string, got {value!r}")
         return value
 

@@ -105,6 +105,8 @@ BAD = [
     (_set(["boundary", "left"], {"type": "clamped", "rotational_stiffness": 1.0}),
      r"boundary\.left\.rotational_stiffness: not allowed for type = 'clamped'"),
     (_set(["segments"], []), r"segments: needs at least one"),
+    (_set(["patches", 0, "length"], 1e-12), r"patches\[0\]\.length: 1e-12 m is too short"),
+    (_set(["materials", "G-1195", "description"], 3), r"materials\.G-1195\.description: must"),
     (_set(["version"], 2), r"version: must be 1"),
     (_set(["point_masses"], [{"position": 0.3, "mass": 0.01}]),
      r"point_masses\[0\]\.position: off the beam"),
