@@ -1,0 +1,248 @@
+"""Mode shapes between measured DOFs and model DOFs: MAC, mode pairing and expansion.
+
+A test measures mode shapes at a few DOFs (translations at the measurement points); the
+equation-error identification (:mod:`ident.update`) needs them at every model coordinate. Either
+the model is reduced to the measured coordinates (:mod:`ident.reduction`) or the measured shapes
+are expanded to all DOFs here:
+
+- **SEREP expansion** (O'Callahan, Avitabile and Riemer 1989): the measured shape is fitted, in
+  the least-squares sense, by a combination of a-priori modes ``Phi`` at the measured DOFs,
+  ``phi = Phi Phi_m^+ phi_m`` (Friswell and Mottershead 1995, sec. 4.4). It needs no more
+  a-priori modes than measured DOFs and smooths the measured part (unless it is kept).
+- **Dynamic expansion** (Kidder 1973): the unmeasured part solves the unmeasured rows of the
+  eigen-equation at the measured eigenvalue, ``D_ss phi_s = -D_sm phi_m`` with
+  ``D(lam) = lam^2 M + lam C + K``; at ``lam = 0`` this is Guyan's static expansion.
+
+The Modal Assurance Criterion (Allemang and Brown 1982) of complex shapes ``a``, ``b`` is
+``|a^H b|^2 / ((a^H a)(b^H b))``, between 0 and 1, independent of the complex scaling of either.
+
+References
+----------
+R. J. Allemang, D. L. Brown, "A correlation coefficient for modal vector analysis", Proc. 1st
+IMAC, 1982, pp. 110-116.
+R. L. Kidder, "Reduction of structural frequency equations", AIAA J. 11(6), 1973, p. 892.
+J. O'Callahan, P. Avitabile, R. Riemer, "System equivalent reduction expansion process (SEREP)",
+Proc. 7th IMAC, 1989, pp. 29-37.
+M. I. Friswell, J. E. Mottershead, "Finite Element Model Updating in Structural Dynamics",
+Kluwer, 1995, ch. 4.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from .validation import ShapeError, as_float_array, check_symmetric
+
+__all__ = ["ModePairing", "expand_dynamic", "expand_serep", "mac", "pair_modes"]
+
+# Phi_m's smallest singular value below this fraction of its largest: the a-priori modes are
+# not distinguishable at the measured DOFs (SEREP would amplify rounding by more than 1e10).
+_SEREP_RANK_RTOL = 1e-10
+
+
+def _shapes(value: Any, name: str, n: int | None = None) -> np.ndarray:
+    """A (n, k) complex array of mode shapes (a 1-d array is one shape)."""
+    arr = as_float_array(value, name, allow_complex=True)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ShapeError(f"{name} must be 1-d or 2-d (DOF x mode), got shape {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise ShapeError(f"{name} must have {n} rows (DOFs), got shape {arr.shape}")
+    return arr.astype(complex)
+
+
+def mac(phi_a: Any, phi_b: Any) -> np.ndarray:
+    """Modal Assurance Criterion between two sets of (complex) mode shapes.
+
+    Parameters
+    ----------
+    phi_a : (n, ka) array_like
+    phi_b : (n, kb) array_like
+        Shapes at the same n DOFs (a 1-d array is one shape).
+
+    Returns
+    -------
+    (ka, kb) ndarray
+        ``MAC_ij = |a_i^H b_j|^2 / ((a_i^H a_i)(b_j^H b_j))``, in [0, 1]; 0 where a shape is zero.
+
+    Examples
+    --------
+    >>> mac([1.0, 2.0], [2j, 4j])
+    array([[1.]])
+    """
+    a = _shapes(phi_a, "phi_a")
+    b = _shapes(phi_b, "phi_b", a.shape[0])
+    num = np.abs(a.conj().T @ b) ** 2
+    den = np.outer(np.sum(np.abs(a) ** 2, axis=0), np.sum(np.abs(b) ** 2, axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    return np.clip(out, 0.0, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class ModePairing:
+    """Each shape paired with its best-matching reference shape by MAC (:func:`pair_modes`).
+
+    Attributes
+    ----------
+    index : (k,) ndarray of int
+        For each shape, the index of the reference shape with the largest MAC.
+    mac : (k,) ndarray
+        That largest MAC, [-].
+    mac_matrix : (k, k_ref) ndarray
+        All MAC values.
+    """
+
+    index: np.ndarray
+    mac: np.ndarray
+    mac_matrix: np.ndarray
+
+
+def pair_modes(phi: Any, phi_ref: Any) -> ModePairing:
+    """Pair every shape with the reference shape of largest MAC (not necessarily one-to-one).
+
+    Parameters
+    ----------
+    phi : (n, k) array_like
+        Shapes to pair (e.g. measured).
+    phi_ref : (n, k_ref) array_like
+        Reference shapes (e.g. a-priori modes) at the same DOFs.
+
+    Returns
+    -------
+    ModePairing
+    """
+    m = mac(phi, phi_ref)
+    index = np.argmax(m, axis=1)
+    return ModePairing(index=index, mac=m[np.arange(m.shape[0]), index], mac_matrix=m)
+
+
+def _dof_indices(measured: Any, n: int) -> np.ndarray:
+    idx = np.asarray(measured)
+    if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
+        raise ShapeError(f"measured must be a non-empty 1-d sequence of DOF indices, got {idx!r}")
+    if np.any(idx < 0) or np.any(idx >= n) or np.unique(idx).size != idx.size:
+        raise ValueError(f"measured must be distinct DOF indices in 0..{n - 1}, got {idx.tolist()}")
+    return idx.astype(np.intp)
+
+
+def expand_serep(
+    phi_m: Any,
+    Phi: Any,
+    measured: Sequence[int] | np.ndarray,
+    *,
+    keep_measured: bool = False,
+) -> np.ndarray:
+    """SEREP expansion of measured shapes onto all DOFs with a-priori modes.
+
+    Parameters
+    ----------
+    phi_m : (m, k) array_like, complex
+        Measured shapes at the ``m`` measured DOFs, in the order of ``measured``.
+    Phi : (n, p) array_like
+        A-priori modes at all ``n`` DOFs (``p <= m``), e.g. ``normal_modes(M0, K0).phi[:, :p]``.
+    measured : sequence of int
+        Indices of the measured DOFs in the model.
+    keep_measured : bool, keyword-only
+        Put the measured values back at the measured DOFs (a mixed shape) instead of their SEREP
+        fit. Default False: the expanded shape is an exact combination of a-priori modes.
+
+    Returns
+    -------
+    (n, k) complex ndarray
+        ``Phi Phi_m^+ phi_m`` (least-squares fit of the measured shape by the a-priori modes).
+
+    Raises
+    ------
+    ValueError
+        More a-priori modes than measured DOFs, or modes indistinguishable at the measured DOFs.
+    """
+    Phi = as_float_array(Phi, "Phi", ndim=2, allow_complex=True)
+    n, p = Phi.shape
+    idx = _dof_indices(measured, n)
+    phi_m = _shapes(phi_m, "phi_m", idx.size)
+    if p > idx.size:
+        raise ValueError(
+            f"SEREP needs at most as many a-priori modes as measured DOFs: {p} modes, "
+            f"{idx.size} measured DOFs"
+        )
+    Phi_m = Phi[idx]
+    s = np.linalg.svd(Phi_m, compute_uv=False)
+    if s[-1] <= _SEREP_RANK_RTOL * s[0]:
+        raise ValueError(
+            "the a-priori modes are not independent at the measured DOFs (Phi_m is rank "
+            "deficient); measure other DOFs or use fewer modes"
+        )
+    coef = np.linalg.lstsq(Phi_m, phi_m, rcond=None)[0]  # Phi_m^+ phi_m
+    out = Phi @ coef
+    if keep_measured:
+        out[idx] = phi_m
+    return out
+
+
+def expand_dynamic(
+    phi_m: Any,
+    lam: Any,
+    M: Any,
+    C: Any,
+    K: Any,
+    measured: Sequence[int] | np.ndarray,
+) -> np.ndarray:
+    """Dynamic (Kidder) expansion of measured complex shapes at their eigenvalues.
+
+    Parameters
+    ----------
+    phi_m : (m, k) array_like, complex
+        Measured shapes at the measured DOFs, in the order of ``measured``.
+    lam : (k,) array_like, complex
+        Measured eigenvalues, rad/s.
+    M, C, K : (n, n) array_like
+        Model mass, damping and stiffness (symmetric).
+    measured : sequence of int
+        Indices of the measured DOFs in the model.
+
+    Returns
+    -------
+    (n, k) complex ndarray
+        The measured values at the measured DOFs and
+        ``phi_s = -D_ss(lam)^-1 D_sm(lam) phi_m`` at the others,
+        ``D(lam) = lam^2 M + lam C + K`` (Kidder 1973).
+
+    Raises
+    ------
+    ValueError
+        ``D_ss(lam)`` is singular (``lam`` is an eigenvalue of the unmeasured part held fixed).
+    """
+    M = check_symmetric(as_float_array(M, "M", ndim=2), "M")
+    n = M.shape[0]
+    C = check_symmetric(as_float_array(C, "C", shape=(n, n)), "C")
+    K = check_symmetric(as_float_array(K, "K", shape=(n, n)), "K")
+    idx = _dof_indices(measured, n)
+    phi_m = _shapes(phi_m, "phi_m", idx.size)
+    lam = as_float_array(lam, "lam", shape=(phi_m.shape[1],), allow_complex=True).astype(complex)
+    other = np.setdiff1d(np.arange(n), idx)
+    out = np.zeros((n, lam.size), dtype=complex)
+    out[idx] = phi_m
+    for i, s in enumerate(lam):
+        D = s**2 * M + s * C + K
+        D_ss = D[np.ix_(other, other)]
+        D_sm = D[np.ix_(other, idx)]
+        with warnings.catch_warnings():
+            # an exactly zero pivot warns; it is tested (with the near-zero ones) just below
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            lu = scipy.linalg.lu_factor(D_ss, check_finite=False)
+        # a pivot at the rounding level of the block: the unmeasured part resonates at lam
+        if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * np.max(np.abs(D_ss)):
+            raise ValueError(
+                f"D_ss(lam[{i}]) is singular: lam[{i}] = {s:.6g} is an eigenvalue of the model "
+                "with the measured DOFs held; dynamic expansion is undefined there"
+            )
+        out[other, i] = -scipy.linalg.lu_solve(lu, D_sm @ phi_m[:, i], check_finite=False)
+    return out
