@@ -178,6 +178,16 @@ class PatchPlacement:
     sensor_sign: int
     actuator_sign: int
 
+    def __post_init__(self) -> None:
+        _read_only(self)
+
+
+def _read_only(obj) -> None:
+    """Make the ndarray fields of a frozen result read-only (they are shared, never copied)."""
+    for value in vars(obj).values():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+
 
 @dataclass(frozen=True, eq=False)
 class BeamFE:
@@ -237,6 +247,9 @@ class BeamFE:
     placements: tuple[PatchPlacement, ...]
     sensor_labels: tuple[str, ...]
     actuator_labels: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        _read_only(self)
 
     @property
     def n_nodes(self) -> int:
