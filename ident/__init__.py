@@ -4,17 +4,52 @@ lab modal test recordings, modal parameter extraction and equation-error model u
 ``ident`` never imports ``design``.
 """
 
+from .beam import BeamFE, build_fe, build_model, frequency_table, patch_table
+from .conditioning import ConditionedSystem, conditioned_system
+from .description import BeamDescription, DescriptionError, load_description, parse_description
 from .model import MODEL_FORMAT, MODEL_FORMAT_VERSION, ModelFileError, StructuralModel
+from .piezo import actuator_constant, electronic_damping, equivalent_constants, sensor_constant
 from .provenance import file_sha256, package_version, provenance_record
+from .reduction import (
+    NormalModes,
+    ReducedModel,
+    ReductionError,
+    SingularStiffnessError,
+    guyan,
+    normal_modes,
+    serep,
+)
 from .validation import ShapeError
 
 __all__ = [
     "MODEL_FORMAT",
     "MODEL_FORMAT_VERSION",
+    "BeamDescription",
+    "BeamFE",
+    "ConditionedSystem",
+    "DescriptionError",
     "ModelFileError",
+    "NormalModes",
+    "ReducedModel",
+    "ReductionError",
     "ShapeError",
+    "SingularStiffnessError",
     "StructuralModel",
+    "actuator_constant",
+    "build_fe",
+    "build_model",
+    "conditioned_system",
+    "electronic_damping",
+    "equivalent_constants",
     "file_sha256",
+    "frequency_table",
+    "guyan",
+    "load_description",
+    "normal_modes",
     "package_version",
+    "parse_description",
+    "patch_table",
     "provenance_record",
+    "sensor_constant",
+    "serep",
 ]
