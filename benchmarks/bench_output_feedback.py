@@ -11,9 +11,17 @@ The reference iteration gets a budget (``--mc-seconds``); when it runs out the r
 gives the J it had reached.
 
 Run:  python benchmarks/bench_output_feedback.py [--sizes 10 50 100 200 400] [--mc-seconds 120]
+
+BLAS runs single-threaded (set here before numpy loads, unless the caller set it): the machines
+are shared, and threaded BLAS fighting other processes made the timings noisy by 10x.
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
 import sys
@@ -27,8 +35,11 @@ from design.output_feedback import optimal_output_feedback
 from design.paper import load_paper_example
 
 
-def modal_system(n_states: int, n_io: int, seed: int):
-    """Lightly damped modes (zeta 0.5-2 %, omega 1-100 rad/s), random B, rate outputs."""
+def modal_system(n_states: int, n_io: int, seed: int, *, rho: float = 1.0):
+    """Lightly damped modes (zeta 0.5-2 %, omega 1-100 rad/s), random B, rate outputs.
+
+    Weights: Q = I, R = rho I, X0 = I (rho = 1e-2 asks for strong control, adding damping).
+    """
     rng = np.random.default_rng(seed)
     k = n_states // 2
     omega = np.sort(rng.uniform(1.0, 100.0, k))
@@ -40,7 +51,7 @@ def modal_system(n_states: int, n_io: int, seed: int):
     B[1::2] = rng.standard_normal((k, n_io))
     C = np.zeros((n_io, n_states))
     C[:, 1::2] = rng.standard_normal((n_io, k))
-    return A, B, C, np.eye(n_states), np.eye(n_io), np.eye(n_states)
+    return A, B, C, np.eye(n_states), rho * np.eye(n_io), np.eye(n_states)
 
 
 def lyapunov_time(A: np.ndarray, repeats: int = 3) -> float:
@@ -79,6 +90,8 @@ def run(name, A, B, C, Q, R, X0, *, rtol, mc_seconds):
         "newton solves": newton.lyapunov_solves,
         "MC solves": mc.lyapunov_solves,
         "solves ratio MC/newton": mc.lyapunov_solves / newton.lyapunov_solves,
+        "newton Schur": newton.schur_factorizations,
+        "MC Schur": mc.schur_factorizations,
         "newton time [s]": t_newton,
         "MC time [s]": t_mc,
         "time ratio MC/newton": t_mc / t_newton,
@@ -95,6 +108,8 @@ def main(argv=None) -> int:
     parser.add_argument("--mc-seconds", type=float, default=120.0,
                         help="time budget of the reference iteration per problem")
     parser.add_argument("--rtol", type=float, default=1e-10)
+    parser.add_argument("--rho", type=float, nargs="+", default=[1.0, 1e-2],
+                        help="input weights R = rho I of the random problems")
     args = parser.parse_args(argv)
 
     rows = []
@@ -105,9 +120,10 @@ def main(argv=None) -> int:
     io = {10: 2, 50: 4, 100: 6, 200: 8, 400: 10}
     for n in args.sizes:
         m = io.get(n, max(2, min(10, n // 40)))
-        rows.append(run(f"modal n={n}", *modal_system(n, m, seed=n), rtol=args.rtol,
-                        mc_seconds=args.mc_seconds))
-        print(rows[-1], file=sys.stderr, flush=True)
+        for rho in args.rho:
+            rows.append(run(f"modal n={n} R={rho:g}I", *modal_system(n, m, seed=n, rho=rho),
+                            rtol=args.rtol, mc_seconds=args.mc_seconds))
+            print(rows[-1], file=sys.stderr, flush=True)
     table = pd.DataFrame(rows)
     with pd.option_context("display.width", 250, "display.max_columns", 30,
                            "display.float_format", "{:.4g}".format):
