@@ -1,0 +1,387 @@
+"""Frequency response functions from time data: H1 and H2 with Welch averaging, and coherence.
+
+The estimators average segment spectra of the reference signals ``x`` (forces, actuator
+voltages) and the response signals ``y`` (accelerations, velocities, sensor voltages):
+
+.. math::
+
+    G_{xx} = \\sum_s X_s X_s^H, \\quad G_{yx} = \\sum_s Y_s X_s^H, \\quad
+    H_1 = G_{yx} G_{xx}^{-1}, \\quad H_2 = G_{yy} / G_{xy}\\ (\\text{one reference}),
+
+with ``X_s = DFT(w x_s)`` the windowed segment spectra (Bendat and Piersol, ch. 7-9). The
+multiple coherence of output ``o`` is ``gamma_o^2 = (H_1 G_xx H_1^H)_oo / (G_yy)_oo``; with a single
+reference it is the ordinary coherence ``|G_yx|^2 / (G_xx G_yy)``.
+
+The exponential window ``w[k] = exp(-k / (fs tau))``, applied to references and responses alike,
+turns the measured system into the same system with every pole shifted by ``-1/tau`` (the
+windowed signals are the original ones times ``exp(-t/tau)``, so ``H_w(s) = H(s + 1/tau)``).
+:class:`FRFData` keeps that decay rate as ``window_decay`` so that modal extraction removes it.
+
+References
+----------
+J. S. Bendat and A. G. Piersol, *Random Data: Analysis and Measurement Procedures*, 4th ed.,
+Wiley, 2010.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .model import _labels  # labels: given or numbered, n entries, unique
+from .validation import ShapeError, as_float_array, check_choice
+
+__all__ = ["ESTIMATORS", "WINDOWS", "FRFData", "detect_impacts", "estimate_frf"]
+
+WINDOWS = ("hann", "rectangular", "exponential")
+ESTIMATORS = ("H1", "H2")
+
+
+@dataclass(frozen=True, eq=False)
+class FRFData:
+    """A set of frequency response functions with their frequency axis.
+
+    Attributes
+    ----------
+    f : (n_f,) ndarray
+        Frequency axis [Hz], strictly increasing.
+    H : (n_f, l, m) ndarray of complex
+        ``H[k, o, i]``: response ``o`` per reference ``i`` at ``f[k]`` (units ``output/input``).
+    coherence : (n_f, l) ndarray or None
+        Multiple coherence of each response with all references, in [0, 1].
+    outputs, inputs : tuple of str
+        Channel names of the responses (length l) and the references (length m).
+    output_dofs, input_dofs : tuple of str
+        DOF labels (location and direction) of the responses and references.
+    output_units, input_units : tuple of str
+        Units of the responses and the references.
+    estimator : str
+        ``"H1"``, ``"H2"``, or where the FRFs came from (``"imported"``, ``"model"``).
+    window : str
+        Window of the estimate (``"hann"``, ``"rectangular"``, ``"exponential"``, ``"unknown"``).
+    window_decay : float
+        Decay rate ``1/tau`` [1/s] of an exponential window (0 otherwise). Every pole of ``H`` is
+        shifted by ``-window_decay``; modal extraction adds it back.
+    n_averages : int
+        Number of segments averaged (0 when unknown).
+    fs : float or None
+        Sample rate of the time data [Hz].
+    nperseg : int or None
+        Segment length [samples].
+    source : str
+        Where the FRFs were estimated from (a time group, a file name).
+    """
+
+    f: np.ndarray
+    H: np.ndarray
+    coherence: np.ndarray | None = None
+    outputs: tuple[str, ...] | None = None
+    inputs: tuple[str, ...] | None = None
+    output_dofs: tuple[str, ...] | None = None
+    input_dofs: tuple[str, ...] | None = None
+    output_units: tuple[str, ...] | None = None
+    input_units: tuple[str, ...] | None = None
+    estimator: str = "unknown"
+    window: str = "unknown"
+    window_decay: float = 0.0
+    n_averages: int = 0
+    fs: float | None = None
+    nperseg: int | None = None
+    source: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f = as_float_array(self.f, "f", ndim=1)
+        H = as_float_array(self.H, "H", ndim=3, allow_complex=True).astype(np.complex128)
+        if H.shape[0] != f.size:
+            raise ShapeError(f"H must have {f.size} frequency lines (as f), got shape {H.shape}")
+        if f.size > 1 and np.any(np.diff(f) <= 0):
+            raise ValueError("f must be strictly increasing")
+        _, l, m = H.shape
+        coh = None
+        if self.coherence is not None:
+            coh = as_float_array(self.coherence, "coherence", shape=(f.size, l))
+            coh.setflags(write=False)
+        for arr in (f, H):
+            arr.setflags(write=False)
+        object.__setattr__(self, "f", f)
+        object.__setattr__(self, "H", H)
+        object.__setattr__(self, "coherence", coh)
+        outputs = _labels(self.outputs, "outputs", l, "y")
+        inputs = _labels(self.inputs, "inputs", m, "x")
+        object.__setattr__(self, "outputs", outputs)
+        object.__setattr__(self, "inputs", inputs)
+        object.__setattr__(
+            self, "output_dofs", _labels(self.output_dofs or outputs, "output_dofs", l, "")
+        )
+        object.__setattr__(
+            self, "input_dofs", _labels(self.input_dofs or inputs, "input_dofs", m, "")
+        )
+        object.__setattr__(
+            self, "output_units", _labels(self.output_units or ("",) * l, "output_units", l, "")
+        )
+        object.__setattr__(
+            self, "input_units", _labels(self.input_units or ("",) * m, "input_units", m, "")
+        )
+        decay = float(self.window_decay)
+        if not np.isfinite(decay) or decay < 0:
+            raise ValueError(f"window_decay must be finite and >= 0 [1/s], got {decay}")
+        object.__setattr__(self, "window_decay", decay)
+        object.__setattr__(self, "n_averages", int(self.n_averages))
+        object.__setattr__(self, "extra", dict(self.extra))
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Frequency axis in rad/s."""
+        return 2.0 * np.pi * self.f
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of responses ``l``."""
+        return self.H.shape[1]
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of references ``m``."""
+        return self.H.shape[2]
+
+    def band(self, fmin: float | None = None, fmax: float | None = None) -> FRFData:
+        """The FRFs restricted to ``fmin <= f <= fmax`` [Hz]."""
+        keep = np.ones(self.f.size, dtype=bool)
+        if fmin is not None:
+            keep &= self.f >= fmin
+        if fmax is not None:
+            keep &= self.f <= fmax
+        if keep.sum() < 2:
+            raise ValueError(
+                f"the band fmin={fmin} Hz, fmax={fmax} Hz keeps fewer than 2 of the "
+                f"{self.f.size} lines from {self.f[0]:g} to {self.f[-1]:g} Hz"
+            )
+        return self.replace(
+            f=self.f[keep],
+            H=self.H[keep],
+            coherence=None if self.coherence is None else self.coherence[keep],
+        )
+
+    def replace(self, **changes) -> FRFData:
+        """A copy with the given fields replaced (validated again)."""
+        names = (
+            "f", "H", "coherence", "outputs", "inputs", "output_dofs", "input_dofs",
+            "output_units", "input_units", "estimator", "window", "window_decay", "n_averages",
+            "fs", "nperseg", "source", "extra",
+        )
+        unknown = set(changes) - set(names)
+        if unknown:
+            raise TypeError(f"unknown FRFData fields: {sorted(unknown)}")
+        values = {k: getattr(self, k) for k in names}
+        values.update(changes)
+        return FRFData(**values)
+
+
+def _window(kind: str, n: int, fs: float, exponential_end: float) -> tuple[np.ndarray, float]:
+    """The window (n,) and its exponential decay rate [1/s] (0 unless exponential)."""
+    if kind == "hann":
+        # periodic Hann (the DFT-even form used for spectral estimation)
+        return 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n), 0.0
+    if kind == "rectangular":
+        return np.ones(n), 0.0
+    if not 0.0 < exponential_end < 1.0:
+        raise ValueError(f"exponential_end must be in (0, 1), got {exponential_end}")
+    # w[k] = exp(-decay k / fs) with w[n] = exponential_end at the end of the segment
+    decay = -np.log(exponential_end) * fs / n
+    return np.exp(-decay * np.arange(n) / fs), float(decay)
+
+
+def estimate_frf(
+    x: np.ndarray,
+    y: np.ndarray,
+    fs: float,
+    *,
+    nperseg: int | None = None,
+    noverlap: int | None = None,
+    starts: Sequence[int] | None = None,
+    window: Literal["hann", "rectangular", "exponential"] = "hann",
+    exponential_end: float = 0.01,
+    force_window: float | None = None,
+    estimator: Literal["H1", "H2"] = "H1",
+    inputs: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    input_dofs: Sequence[str] | None = None,
+    output_dofs: Sequence[str] | None = None,
+    input_units: Sequence[str] | None = None,
+    output_units: Sequence[str] | None = None,
+    source: str = "",
+) -> FRFData:
+    """Estimate FRFs and coherence from references ``x`` and responses ``y`` (Welch averaging).
+
+    Parameters
+    ----------
+    x : (n, m) array_like
+        Reference signals (forces, actuator voltages), one column per reference.
+    y : (n, l) array_like
+        Response signals, one column per response, sampled with ``x``.
+    fs : float
+        Sample rate [Hz].
+    nperseg : int, optional, keyword-only
+        Segment length [samples]; defaults to the whole record. The frequency resolution is
+        ``fs / nperseg``.
+    noverlap : int, optional, keyword-only
+        Overlap of consecutive segments [samples]; defaults to ``nperseg // 2`` for the Hann
+        window and 0 otherwise (transient and burst frames must not overlap).
+    starts : sequence of int, optional, keyword-only
+        Explicit segment start indices (e.g. from :func:`detect_impacts`); replaces the regular
+        segmentation.
+    window : {"hann", "rectangular", "exponential"}, keyword-only
+        Hann for random excitation; rectangular for burst and periodic excitation that is fully
+        contained in each segment; exponential for impact tests.
+    exponential_end : float, keyword-only
+        Value of the exponential window at the end of the segment (default 1 %).
+    force_window : float, optional, keyword-only
+        With the exponential window: length [s] of a transient (force) window applied to the
+        references only, zeroing the reference after the impact.
+    estimator : {"H1", "H2"}, keyword-only
+        H1 (noise on the responses) or H2 (noise on the reference; one reference only).
+    inputs, outputs, input_dofs, output_dofs, input_units, output_units : sequence of str
+        Labels carried into the result.
+    source : str, keyword-only
+        Where the time data came from.
+
+    Returns
+    -------
+    FRFData
+        ``H`` of shape ``(nperseg // 2 + 1, l, m)`` on ``f = k fs / nperseg``, and the multiple
+        coherence.
+
+    Raises
+    ------
+    ValueError
+        Fewer segments than references (``G_xx`` singular), inconsistent shapes, H2 with more than
+        one reference, or references without excitation.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> x = rng.standard_normal((4096, 1))
+    >>> y = 2.0 * x
+    >>> frf = estimate_frf(x, y, 1000.0, nperseg=256)
+    >>> bool(np.allclose(frf.H[1:-1, 0, 0], 2.0))
+    True
+    """
+    check_choice(window, "window", WINDOWS)
+    check_choice(estimator, "estimator", ESTIMATORS)
+    x = as_float_array(x, "x", ndim=2)
+    y = as_float_array(y, "y", shape=(x.shape[0], None))
+    fs = float(fs)
+    if not np.isfinite(fs) or fs <= 0:
+        raise ValueError(f"fs must be a positive sample rate [Hz], got {fs}")
+    n, m = x.shape
+    l = y.shape[1]
+    if estimator == "H2" and m != 1:
+        raise ValueError(f"estimator 'H2' needs exactly one reference, got {m}")
+    nperseg = n if nperseg is None else int(nperseg)
+    if not 2 <= nperseg <= n:
+        raise ValueError(f"nperseg must be between 2 and the record length {n}, got {nperseg}")
+    if starts is None:
+        if noverlap is None:
+            noverlap = nperseg // 2 if window == "hann" else 0
+        if not 0 <= noverlap < nperseg:
+            raise ValueError(f"noverlap must be in [0, nperseg), got {noverlap}")
+        starts = range(0, n - nperseg + 1, nperseg - noverlap)
+    starts = [int(s) for s in starts]
+    if not starts or min(starts) < 0 or max(starts) + nperseg > n:
+        raise ValueError(
+            f"segment starts must lie in [0, {n - nperseg}] for nperseg={nperseg}, got "
+            f"{starts[:3]}{'...' if len(starts) > 3 else ''}"
+        )
+    if len(starts) < m:
+        raise ValueError(
+            f"{len(starts)} segment(s) cannot separate {m} references: need at least {m} "
+            "averages (longer record or shorter nperseg)"
+        )
+    w, decay = _window(window, nperseg, fs, exponential_end)
+    wx = w.copy()
+    if force_window is not None:
+        if window != "exponential":
+            raise ValueError("force_window applies to the exponential (impact) window only")
+        wx[round(force_window * fs):] = 0.0
+    n_f = nperseg // 2 + 1
+    Gxx = np.zeros((n_f, m, m), dtype=complex)
+    Gyx = np.zeros((n_f, l, m), dtype=complex)
+    Gyy = np.zeros((n_f, l), dtype=float)
+    for s in starts:
+        X = np.fft.rfft(wx[:, None] * x[s:s + nperseg], axis=0)  # (n_f, m)
+        Y = np.fft.rfft(w[:, None] * y[s:s + nperseg], axis=0)  # (n_f, l)
+        Gxx += X[:, :, None] * X.conj()[:, None, :]
+        Gyx += Y[:, :, None] * X.conj()[:, None, :]
+        Gyy += np.abs(Y) ** 2
+    power = np.einsum("kii->k", Gxx).real
+    if np.any(power[1:] <= 0):
+        raise ValueError("the references carry no excitation at some frequencies (G_xx = 0)")
+    if estimator == "H1":
+        # H Gxx = Gyx  ->  H^T = Gxx^-T Gyx^T, solved line by line
+        H = np.linalg.solve(np.swapaxes(Gxx, 1, 2), np.swapaxes(Gyx, 1, 2))
+        H = np.swapaxes(H, 1, 2)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = (Gyy / Gyx[:, :, 0].conj())[:, :, None]
+        H[~np.isfinite(H)] = 0.0
+    H1 = H if estimator == "H1" else np.swapaxes(
+        np.linalg.solve(np.swapaxes(Gxx, 1, 2), np.swapaxes(Gyx, 1, 2)), 1, 2
+    )
+    # multiple coherence: (H1 Gxx H1^H)_oo / Gyy_oo
+    explained = np.einsum("koi,kij,koj->ko", H1, Gxx, H1.conj()).real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coherence = np.where(Gyy > 0, explained / Gyy, 0.0)
+    coherence = np.clip(coherence, 0.0, 1.0)
+    f = np.arange(n_f) * fs / nperseg
+    return FRFData(
+        f=f, H=H, coherence=coherence, outputs=outputs, inputs=inputs, output_dofs=output_dofs,
+        input_dofs=input_dofs, output_units=output_units, input_units=input_units,
+        estimator=estimator, window=window, window_decay=decay, n_averages=len(starts), fs=fs,
+        nperseg=nperseg, source=source,
+    )
+
+
+def detect_impacts(
+    force: np.ndarray,
+    fs: float,
+    *,
+    threshold: float = 0.1,
+    pretrigger: float = 0.0,
+    min_spacing: float,
+) -> np.ndarray:
+    """Start indices of impact frames: where ``|force|`` first exceeds ``threshold`` x its peak.
+
+    Parameters
+    ----------
+    force : (n,) array_like
+        Hammer force [N].
+    fs : float
+        Sample rate [Hz].
+    threshold : float, keyword-only
+        Trigger level as a fraction of the largest ``|force|``.
+    pretrigger : float, keyword-only
+        Time [s] kept before each trigger.
+    min_spacing : float, keyword-only
+        Dead time [s] after a trigger (double hits within it are ignored).
+
+    Returns
+    -------
+    (n_hits,) ndarray of int
+        Frame start indices (trigger index minus the pretrigger, clipped at 0).
+    """
+    force = as_float_array(force, "force", ndim=1)
+    level = threshold * np.max(np.abs(force), initial=0.0)
+    if level <= 0:
+        raise ValueError("force has no impact (it is zero everywhere)")
+    above = np.flatnonzero(np.abs(force) >= level)
+    hits: list[int] = []
+    dead = round(min_spacing * fs)
+    for k in above:
+        if not hits or k - hits[-1] >= dead:
+            hits.append(int(k))
+    pre = round(pretrigger * fs)
+    return np.maximum(np.asarray(hits) - pre, 0)
