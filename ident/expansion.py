@@ -1,4 +1,4 @@
-"""Mode shapes between measured DOFs and model DOFs: MAC, mode pairing and expansion.
+"""Mode shapes between measured DOFs and model DOFs: mode pairing (MAC) and expansion.
 
 A test measures mode shapes at a few DOFs (translations at the measurement points); the
 equation-error identification (:mod:`ident.update`) needs them at every model coordinate. Either
@@ -13,8 +13,9 @@ are expanded to all DOFs here:
   eigen-equation at the measured eigenvalue, ``D_ss phi_s = -D_sm phi_m`` with
   ``D(lam) = lam^2 M + lam C + K``; at ``lam = 0`` this is Guyan's static expansion.
 
-The Modal Assurance Criterion (Allemang and Brown 1982) of complex shapes ``a``, ``b`` is
-``|a^H b|^2 / ((a^H a)(b^H b))``, between 0 and 1, independent of the complex scaling of either.
+:func:`pair_modes` pairs shapes by the Modal Assurance Criterion (Allemang and Brown 1982),
+:func:`ident.modal.mac`, ``|a^H b|^2 / ((a^H a)(b^H b))``, between 0 and 1 and independent of the
+complex scaling of either shape.
 
 References
 ----------
@@ -37,9 +38,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from .modal import mac
 from .validation import ShapeError, as_float_array, check_symmetric
 
-__all__ = ["ModePairing", "expand_dynamic", "expand_serep", "mac", "pair_modes"]
+__all__ = ["ModePairing", "expand_dynamic", "expand_serep", "pair_modes"]
 
 # Phi_m's smallest singular value below this fraction of its largest: the a-priori modes are
 # not distinguishable at the measured DOFs (SEREP would amplify rounding by more than 1e10).
@@ -56,34 +58,6 @@ def _shapes(value: Any, name: str, n: int | None = None) -> np.ndarray:
     if n is not None and arr.shape[0] != n:
         raise ShapeError(f"{name} must have {n} rows (DOFs), got shape {arr.shape}")
     return arr.astype(complex)
-
-
-def mac(phi_a: Any, phi_b: Any) -> np.ndarray:
-    """Modal Assurance Criterion between two sets of (complex) mode shapes.
-
-    Parameters
-    ----------
-    phi_a : (n, ka) array_like
-    phi_b : (n, kb) array_like
-        Shapes at the same n DOFs (a 1-d array is one shape).
-
-    Returns
-    -------
-    (ka, kb) ndarray
-        ``MAC_ij = |a_i^H b_j|^2 / ((a_i^H a_i)(b_j^H b_j))``, in [0, 1]; 0 where a shape is zero.
-
-    Examples
-    --------
-    >>> mac([1.0, 2.0], [2j, 4j])
-    array([[1.]])
-    """
-    a = _shapes(phi_a, "phi_a")
-    b = _shapes(phi_b, "phi_b", a.shape[0])
-    num = np.abs(a.conj().T @ b) ** 2
-    den = np.outer(np.sum(np.abs(a) ** 2, axis=0), np.sum(np.abs(b) ** 2, axis=0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-    return np.clip(out, 0.0, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +93,8 @@ def pair_modes(phi: Any, phi_ref: Any) -> ModePairing:
     -------
     ModePairing
     """
-    m = mac(phi, phi_ref)
+    a = _shapes(phi, "phi")
+    m = mac(a, _shapes(phi_ref, "phi_ref", a.shape[0]))
     index = np.argmax(m, axis=1)
     return ModePairing(index=index, mac=m[np.arange(m.shape[0]), index], mac_matrix=m)
 

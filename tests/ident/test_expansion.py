@@ -1,10 +1,10 @@
-"""MAC, mode pairing and the expansion of measured shapes (SEREP, dynamic) to all model DOFs."""
+"""Mode pairing and the expansion of measured shapes (SEREP, dynamic) to all model DOFs."""
 
 import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.expansion import expand_dynamic, expand_serep, mac, pair_modes
+from ident.expansion import expand_dynamic, expand_serep, pair_modes
 from ident.reduction import guyan
 
 # Expansions of exact data are exact up to rounding: a relative 1e-10 leaves room for the
@@ -20,22 +20,6 @@ def _spring_chain(n: int, rng: np.random.Generator):
     C = 0.002 * K
     C[0, 0] += 0.5
     return M, C, K
-
-
-def test_mac_closed_forms_and_invariance():
-    a = np.array([[1.0, 0.0], [0.0, 1.0]])
-    b = np.array([[1.0], [1.0]])
-    # |a_i^T b|^2 / (|a_i|^2 |b|^2) = 1 / 2 for both unit vectors
-    assert np.allclose(mac(a, b), [[0.5], [0.5]], rtol=0, atol=1e-15)
-    assert np.allclose(mac(a, a), np.eye(2), rtol=0, atol=1e-15)
-    rng = np.random.default_rng(0)
-    x = rng.standard_normal((5, 3)) + 1j * rng.standard_normal((5, 3))
-    y = rng.standard_normal((5, 4)) + 1j * rng.standard_normal((5, 4))
-    scale = np.exp(1j * rng.uniform(0, 6, 3)) * rng.uniform(0.1, 10, 3)
-    # MAC ignores the complex scaling of each shape and is symmetric under swapping the sets
-    assert np.allclose(mac(x * scale, y), mac(x, y), rtol=1e-12, atol=1e-15)
-    assert np.allclose(mac(y, x), mac(x, y).T, rtol=1e-12, atol=1e-15)
-    assert np.all((mac(x, y) >= 0) & (mac(x, y) <= 1))
 
 
 def test_pair_modes_recovers_a_permutation():
@@ -99,7 +83,7 @@ def test_dynamic_expansion_at_zero_is_guyan():
             lambda Phi: expand_serep(np.ones((3, 1)), np.ones((8, 3)), [0, 1, 2]),
             "not independent at the measured DOFs",
         ),
-        (lambda Phi: mac(np.ones(3), np.ones(4)), "phi_b must have 3 rows"),
+        (lambda Phi: pair_modes(np.ones(3), np.ones(4)), "phi_ref must have 3 rows"),
     ],
 )
 def test_bad_expansion_input_is_named(call, match):
