@@ -64,6 +64,14 @@ def _truth(n: int, rng: np.random.Generator, *, sparse: bool = False):
     return true, prior, (Ms, Ks, Ds), (a, b, c)
 
 
+def _case(seed: int, n: int, k: int, *, sparse: bool = False):
+    """A seeded known system: truth, a-priori model, elements, k measured modes and the rng."""
+    rng = np.random.default_rng(seed)
+    true, prior, elements, _ = _truth(n, rng, sparse=sparse)
+    lam, phi = _measured(true, k, rng)
+    return true, prior, elements, lam, phi, rng
+
+
 def _eig(M, C, K):
     """All eigenpairs of lam^2 M + lam C + K (independent of ident.update), upper half-plane."""
     n = M.shape[0]
@@ -102,10 +110,8 @@ def _element_options(elements):
 # ------------------------------------------------------------------------------ acceptance
 @pytest.mark.parametrize("parametrization", ["full", "element"])
 def test_complete_noise_free_data_give_the_true_model(parametrization):
-    rng = np.random.default_rng(10)
     n = 6
-    true, prior, elements, _ = _truth(n, rng)
-    lam, phi = _measured(true, n, rng)
+    true, prior, elements, lam, phi, _ = _case(10, n, n)
     options = _element_options(elements) if parametrization == "element" else {}
     res = update_matrices(*prior, lam, phi, **options)
     err, mac_defect = _reproduction(res, lam, phi)
@@ -141,10 +147,8 @@ def _kkt(H, A, b):
 
 
 def test_incomplete_data_full_minimum_change_matches_kkt():
-    rng = np.random.default_rng(11)
     n, k = 5, 2
-    true, _, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    true, _, _, lam, phi, _ = _case(11, n, k)
     M0 = 1.05 * true[0]
     K0 = 0.93 * true[2]
     K0[0, 0] *= 1.1
@@ -179,10 +183,8 @@ def test_incomplete_data_full_minimum_change_matches_kkt():
 
 
 def test_incomplete_data_element_minimum_change_matches_kkt():
-    rng = np.random.default_rng(12)
     n, k = 6, 1  # 12 real equations, 19 element parameters: a genuine minimum-change problem
-    true, prior, elements, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, elements, lam, phi, _ = _case(12, n, k)
     res = update_matrices(*prior, lam, phi, **_element_options(elements))
     err, mac_defect = _reproduction(res, lam, phi)
     assert err.max() <= EIG_INCOMPLETE and mac_defect.max() <= EIG_INCOMPLETE
@@ -205,10 +207,8 @@ def test_incomplete_data_element_minimum_change_matches_kkt():
 
 
 def test_keep_pattern_changes_only_the_a_priori_pattern():
-    rng = np.random.default_rng(13)
     n, k = 6, 3
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, _ = _case(13, n, k)
     res = update_matrices(*prior, lam, phi, keep_pattern=True)
     free = update_matrices(*prior, lam, phi)
     M0, _, K0 = prior
@@ -225,10 +225,8 @@ def test_keep_pattern_changes_only_the_a_priori_pattern():
 def test_sparse_and_dense_solvers_agree_and_large_models_take_the_sparse_paths():
     # n > 100 sends the eigensolution, the a-priori modes and the definiteness checks to
     # their sparse paths; the two solvers must give the same minimum-change solution
-    rng = np.random.default_rng(14)
     n, k = 120, 4
-    true, prior, elements, _ = _truth(n, rng, sparse=True)
-    lam, phi = _measured(true, k, rng)
+    _, prior, elements, lam, phi, _ = _case(14, n, k, sparse=True)
     options = _element_options(elements)
     dense = update_matrices(*prior, lam, phi, solver="dense", **options)
     sparse = update_matrices(*prior, lam, phi, solver="sparse", **options)
@@ -245,10 +243,8 @@ def test_sparse_and_dense_solvers_agree_and_large_models_take_the_sparse_paths()
 
 # ------------------------------------------------------------------------------ invariances
 def test_units_and_eigenvector_scaling_do_not_change_the_result():
-    rng = np.random.default_rng(15)
     n, k = 5, 3
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, _ = _case(15, n, k)
     M0, _, K0 = prior
     C0 = 2e-3 * K0 + 0.05 * M0
     ref = update_matrices(M0, C0, K0, lam, phi)
@@ -261,10 +257,8 @@ def test_units_and_eigenvector_scaling_do_not_change_the_result():
 
 def test_minimum_change_is_invariant_under_a_change_of_coordinates():
     # Eq. (U3) is invariant under q = T q': the identification commutes with the congruence
-    rng = np.random.default_rng(16)
     n, k = 5, 2
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, rng = _case(16, n, k)
     T = np.eye(n) + 0.3 * rng.standard_normal((n, n))
     ref = update_matrices(*prior, lam, phi)
     moved = update_matrices(*(T.T @ X @ T for X in prior), lam, np.linalg.solve(T, phi),
@@ -281,10 +275,8 @@ def _noisy(lam, phi, rng, level):
 
 
 def test_least_squares_recovers_frequencies_better_than_the_a_priori_model():
-    rng = np.random.default_rng(17)
     n, k = 8, 4
-    true, prior, elements, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, elements, lam, phi, rng = _case(17, n, k)
     lam_n, phi_n = _noisy(lam, phi, rng, 5e-3)
     res = update_matrices(*prior, lam_n, phi_n, method="least-squares",
                           **_element_options(elements))
@@ -309,10 +301,8 @@ def test_least_squares_recovers_frequencies_better_than_the_a_priori_model():
 
 
 def test_least_squares_constraints_hold():
-    rng = np.random.default_rng(23)
     n, k = 6, 3
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, rng = _case(23, n, k)
     lam_n, phi_n = _noisy(lam, phi, rng, 1e-2)
     res = update_matrices(*prior, lam_n, phi_n, method="least-squares")
     M0 = prior[0]
@@ -348,10 +338,8 @@ def test_complete_reduced_data_from_a_larger_model_need_least_squares():
 
 
 def test_mode_weights_trade_the_fit_between_modes():
-    rng = np.random.default_rng(18)
     n, k = 6, 3
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, rng = _case(18, n, k)
     lam_n, phi_n = _noisy(lam, phi, rng, 2e-2)
     common = {"method": "least-squares", "regularization": 1e-3}
     heavy = update_matrices(*prior, lam_n, phi_n, mode_weights=[100.0, 1.0, 1.0], **common)
@@ -363,10 +351,8 @@ def test_mode_weights_trade_the_fit_between_modes():
 
 def test_regularization_trades_the_residual_against_the_change():
     # min f + mu g: as mu grows, the change g cannot grow and the residual f cannot shrink
-    rng = np.random.default_rng(19)
     n, k = 6, 3
-    true, prior, _, _ = _truth(n, rng)
-    lam, phi = _measured(true, k, rng)
+    _, prior, _, lam, phi, rng = _case(19, n, k)
     lam_n, phi_n = _noisy(lam, phi, rng, 1e-2)
     fits = [update_matrices(*prior, lam_n, phi_n, method="least-squares", regularization=mu,
                             eigenvalue_constraints=False)
@@ -380,10 +366,8 @@ def test_regularization_trades_the_residual_against_the_change():
 
 
 # ------------------------------------------------------------------------------ bad input
-def _case():
-    rng = np.random.default_rng(20)
-    true, prior, elements, _ = _truth(4, rng)
-    lam, phi = _measured(true, 2, rng)
+def _small():
+    _, prior, elements, lam, phi, _ = _case(20, 4, 2)
     return prior, elements, lam, phi
 
 
@@ -418,7 +402,7 @@ def _case():
     ],
 )
 def test_bad_input_is_named(change, match):
-    (M0, C0, K0), _, lam, phi = _case()
+    (M0, C0, K0), _, lam, phi = _small()
     args = {"M0": M0, "C0": C0, "K0": K0, "lam": lam, "phi": phi}
     for key in list(change):
         if key in args:
@@ -428,7 +412,7 @@ def test_bad_input_is_named(change, match):
 
 
 def test_a_measured_mode_that_matches_no_a_priori_mode_is_an_error():
-    (M0, C0, K0), _, lam, phi = _case()
+    (M0, C0, K0), _, lam, phi = _small()
     # a shape M0-orthogonal to... simply one that is no mode: the alternating pattern
     # against a chain's smooth low modes; the error names the mode and its best MAC
     bad = phi.copy()
@@ -440,14 +424,14 @@ def test_a_measured_mode_that_matches_no_a_priori_mode_is_an_error():
 
 
 def test_unknown_options_are_an_error():
-    (M0, C0, K0), _, lam, phi = _case()
+    (M0, C0, K0), _, lam, phi = _small()
     with pytest.raises(TypeError, match="unexpected keyword"):
         update_matrices(M0, C0, K0, lam, phi, regularisation=1.0)
 
 
 # ------------------------------------------------------------------------------ model, report
 def test_update_model_keeps_everything_but_m_c_k_and_extends_provenance(tmp_path):
-    (M0, C0, K0), _, lam, phi = _case()
+    (M0, C0, K0), _, lam, phi = _small()
     rng = np.random.default_rng(21)
     model0 = StructuralModel(
         M=M0, C=C0, K=K0, K_s=rng.standard_normal((2, 4)), K_D=rng.standard_normal((4, 2)),
@@ -472,9 +456,7 @@ def test_update_model_keeps_everything_but_m_c_k_and_extends_provenance(tmp_path
 
 
 def test_update_tables_show_measured_and_identified_modes_and_the_change():
-    rng = np.random.default_rng(22)
-    true, prior, _, _ = _truth(5, rng)
-    lam, phi = _measured(true, 3, rng)
+    _, prior, _, lam, phi, _ = _case(22, 5, 3)
     res = update_matrices(*prior, lam, phi)
     tables = update_tables(res)
     modes = tables.modes
@@ -490,7 +472,7 @@ def test_update_tables_show_measured_and_identified_modes_and_the_change():
 
 
 def test_result_is_frozen_and_documented_example_runs():
-    (M0, C0, K0), _, lam, phi = _case()
+    (M0, C0, K0), _, lam, phi = _small()
     res = update_matrices(M0, C0, K0, lam, phi)
     with pytest.raises(ValueError, match="read-only"):
         res.M[0, 0] = 1.0
