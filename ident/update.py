@@ -87,6 +87,21 @@ of an ``n``-DOF system, which determine ``(M, C, K)`` up to ``s``) it is ``s* (M
 ``s*`` nearest to the a-priori model. Parts of the model that are not parametrized (an element
 parametrization that leaves a lumped mass fixed, say) fix the scale too.
 
+Which method when
+-----------------
+- Incomplete data (fewer modes than DOFs, e.g. measured shapes expanded to the full model):
+  the constraints are underdetermined and ``"exact"`` reproduces the measured eigendata exactly
+  with the least change (the paper's "yields the experimentally obtained eigendata"). With noisy
+  shapes exact reproduction may need large changes along directions the data hardly determine;
+  an identified model that loses definiteness is refused.
+- Complete data (as many modes as DOFs, e.g. a model reduced to the measured coordinates):
+  only a symmetric model of exactly that size reproduces them, so data from a larger structure
+  (or noisy data) are inconsistent, and ``"exact"`` collapses towards the trivial model and is
+  refused; ``"least-squares"`` with the constraints U5, U6 is the method there.
+- Lightly damped structures: the shapes carry little damping information (their complexity is
+  of the order of the damping ratios), shape noise looks like complexity; Eq. (U6) carries the
+  damping of the measured eigenvalues into the model.
+
 Parametrizations
 ----------------
 - ``"full"``: the unknowns are the entries ``i <= j`` of the symmetric changes
@@ -912,7 +927,7 @@ def update_matrices(
             (n * (n + 1)) // 2 if p is None else int(np.count_nonzero(np.triu(p))) for p in patterns
         )
         _check_dense_size(2 * n * k, n_unknowns)
-        _check_dense_size(2 * n * (n + 1), 2 * n * (n + 1))  # entry-pair Gram of one kind
+        _check_dense_size(n * (n + 1), n * (n + 1))  # entry pairs of one kind's Gram
         basis = _full_basis(n, patterns)
     else:
         if keep_pattern:
