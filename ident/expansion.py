@@ -9,6 +9,10 @@ are expanded to all DOFs here:
   the least-squares sense, by a combination of a-priori modes ``Phi`` at the measured DOFs,
   ``phi = Phi Phi_m^+ phi_m`` (Friswell and Mottershead 1995, sec. 4.4). It needs no more
   a-priori modes than measured DOFs and smooths the measured part (unless it is kept).
+- **Through the recovery matrix** (:func:`coordinates_from_outputs`): when the model's
+  coordinates are not measured at all (the rotations of a Guyan-reduced beam) but the measured
+  quantities are linear in them (translations ``z = T q``, piezo sensors ``y = K_s q'``), the
+  coordinates of each shape are the least-squares solution of those relations.
 - **Dynamic expansion** (Kidder 1973): the unmeasured part solves the unmeasured rows of the
   eigen-equation at the measured eigenvalue, ``D_ss phi_s = -D_sm phi_m`` with
   ``D(lam) = lam^2 M + lam C + K``; at ``lam = 0`` this is Guyan's static expansion.
@@ -41,7 +45,13 @@ import scipy.linalg
 from .modal import mac
 from .validation import ShapeError, as_float_array, check_symmetric
 
-__all__ = ["ModePairing", "expand_dynamic", "expand_serep", "pair_modes"]
+__all__ = [
+    "ModePairing",
+    "coordinates_from_outputs",
+    "expand_dynamic",
+    "expand_serep",
+    "pair_modes",
+]
 
 # Phi_m's smallest singular value below this fraction of its largest: the a-priori modes are
 # not distinguishable at the measured DOFs (SEREP would amplify rounding by more than 1e10).
@@ -221,3 +231,67 @@ def expand_dynamic(
             )
         out[other, i] = -scipy.linalg.lu_solve(lu, D_sm @ phi_m[:, i], check_finite=False)
     return out
+
+
+def coordinates_from_outputs(
+    model: Any,
+    phi_m: Any,
+    dof_labels: Sequence[str],
+    *,
+    rcond: float = 1e-10,
+) -> np.ndarray:
+    """Mode shapes in the model's coordinates from shapes measured at recovery DOFs or sensors.
+
+    A measured shape component at the recovery DOF ``z_i`` is ``T_i q`` (displacement, velocity
+    and acceleration shapes differ only by the factor ``lam`` or ``lam^2``, common to the whole
+    shape); at the piezo sensor ``s_j`` it is ``(K_s)_j q`` (the sensor reads ``K_s q'``, the same
+    common factor ``lam``). So, up to one complex factor per mode,
+    ``phi_m = W q`` with ``W`` the stacked rows of ``T`` and ``K_s``, and ``q = W^+ phi_m``.
+
+    Parameters
+    ----------
+    model : StructuralModel
+        Gives the recovery matrix ``T`` (rows ``recovery_labels``) and ``K_s`` (``sensor_labels``).
+    phi_m : (l, k) array_like, complex
+        Measured shapes, one row per entry of ``dof_labels``.
+    dof_labels : sequence of str, length l
+        Recovery or sensor label of each measured row. Mixing translations (m) and sensors (V)
+        is allowed only when the shapes were scaled consistently (one FRF set); rows are used as
+        given.
+    rcond : float, keyword-only
+        Relative singular-value cut-off of ``W``.
+
+    Returns
+    -------
+    (n, k) complex ndarray
+        The shapes in the model coordinates, each scaled to unit largest component.
+
+    Raises
+    ------
+    ValueError
+        A label that is neither a recovery DOF nor a sensor, or measured DOFs that do not
+        determine the ``n`` coordinates (``W`` of rank below ``n``).
+    """
+    labels = [str(v) for v in dof_labels]
+    phi_m = _shapes(phi_m, "phi_m", len(labels))
+    rows = []
+    for label in labels:
+        if label in model.recovery_labels:
+            rows.append(model.recovery[model.recovery_labels.index(label)])
+        elif label in model.sensor_labels:
+            rows.append(model.K_s[model.sensor_labels.index(label)])
+        else:
+            raise ValueError(
+                f"measured DOF {label!r} is neither a recovery DOF {model.recovery_labels} nor "
+                f"a sensor {model.sensor_labels} of the model"
+            )
+    W = np.asarray(rows, dtype=float)
+    s = np.linalg.svd(W, compute_uv=False)
+    rank = int(np.sum(s > rcond * s[0])) if s.size else 0
+    if rank < model.n_dof:
+        raise ValueError(
+            f"the measured DOFs ({', '.join(labels)}) determine only {rank} of the model's "
+            f"{model.n_dof} coordinates; measure more DOFs"
+        )
+    q = np.linalg.lstsq(W, phi_m, rcond=rcond)[0]
+    return q / q[np.argmax(np.abs(q), axis=0), np.arange(q.shape[1])]

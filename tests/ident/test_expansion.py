@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg
 
 from ident.expansion import expand_dynamic, expand_serep, pair_modes
+from ident.modal import mac
 from ident.reduction import guyan
 
 # Expansions of exact data are exact up to rounding: a relative 1e-10 leaves room for the
@@ -98,3 +99,27 @@ def test_dynamic_expansion_at_a_resonance_of_the_held_model_is_an_error():
     # DOFs 1, 2 with DOF 0 held: K_ss = [[2, -1], [-1, 2]], eigenvalues 1 and 3; lam = i
     with pytest.raises(ValueError, match="is singular"):
         expand_dynamic(np.ones((1, 1)), [1j], M, np.zeros((3, 3)), K, [0])
+
+
+def test_coordinates_from_outputs_round_trip(data_dir):
+    """Shapes measured at the translations of a Guyan-reduced beam give back its rotations."""
+    from ident.beam import build_model
+    from ident.description import load_description
+    from ident.expansion import coordinates_from_outputs
+
+    model = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
+    A, _, _ = model.state_space()
+    lam, X = np.linalg.eig(A)
+    keep = lam.imag > 0
+    q = X[: model.n_dof, keep]  # complex shapes in the rotations
+    labels = ["w_1", "w_2", "w_3", "w_4", "w_5", "pair1", "pair2"]
+    rows = [model.recovery[model.recovery_labels.index(s)] for s in labels[:5]]
+    W = np.vstack([np.asarray(rows), model.K_s])
+    phi_m = W @ q * (1.7 - 0.3j)  # any common complex factor (velocity shapes carry lam)
+    back = coordinates_from_outputs(model, phi_m, labels)
+    # exact data through a full-rank W: MAC 1 to rounding (W's condition number ~1e3)
+    assert np.allclose(np.diag(mac(back, q)).real, 1.0, atol=1e-12)
+    with pytest.raises(ValueError, match="determine only 2 of the model's 5 coordinates"):
+        coordinates_from_outputs(model, phi_m[5:], labels[5:])
+    with pytest.raises(ValueError, match="'w_9' is neither a recovery DOF"):
+        coordinates_from_outputs(model, phi_m[:1], ["w_9"])
