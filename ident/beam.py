@@ -483,9 +483,18 @@ def build_fe(description: BeamDescription) -> BeamFE:
         output_rows=output_rows,
         output_labels=tuple(out_labels),
         placements=tuple(placements),
-        sensor_labels=tuple(p.name for p in d.sensors),
-        actuator_labels=tuple(p.name for p in d.actuators),
+        sensor_labels=tuple(_channel(p, "sensor") for p in d.sensors),
+        actuator_labels=tuple(_channel(p, "actuator") for p in d.actuators),
     )
+
+
+def _channel(patch, role: str) -> str:
+    """Channel label of a patch's sensor or actuator: the patch name, suffixed for a pair.
+
+    A collocated pair is one patch name with two channels; they need distinct labels (a test
+    records the actuator voltage and the sensor voltage side by side).
+    """
+    return f"{patch.name}_{role}" if patch.role == "pair" else patch.name
 
 
 def _mesh_nodes(d: BeamDescription) -> np.ndarray:

@@ -112,7 +112,7 @@ def test_coordinates_from_outputs_round_trip(data_dir):
     lam, X = np.linalg.eig(A)
     keep = lam.imag > 0
     q = X[: model.n_dof, keep]  # complex shapes in the rotations
-    labels = ["w_1", "w_2", "w_3", "w_4", "w_5", "pair1", "pair2"]
+    labels = ["w_1", "w_2", "w_3", "w_4", "w_5", "pair1_sensor", "pair2_sensor"]
     rows = [model.recovery[model.recovery_labels.index(s)] for s in labels[:5]]
     W = np.vstack([np.asarray(rows), model.K_s])
     phi_m = W @ q * (1.7 - 0.3j)  # any common complex factor (velocity shapes carry lam)
