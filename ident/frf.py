@@ -27,14 +27,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from .model import _labels  # labels: given or numbered, n entries, unique
 from .validation import ShapeError, as_float_array, check_choice
 
-__all__ = ["ESTIMATORS", "WINDOWS", "FRFData", "detect_impacts", "estimate_frf"]
+__all__ = [
+    "ESTIMATORS",
+    "WINDOWS",
+    "FRFData",
+    "WelchAverager",
+    "detect_impacts",
+    "estimate_frf",
+    "segment_starts",
+]
 
 WINDOWS = ("hann", "rectangular", "exponential")
 ESTIMATORS = ("H1", "H2")
@@ -120,12 +128,11 @@ class FRFData:
         object.__setattr__(
             self, "input_dofs", _labels(self.input_dofs or inputs, "input_dofs", m, "")
         )
-        object.__setattr__(
-            self, "output_units", _labels(self.output_units or ("",) * l, "output_units", l, "")
-        )
-        object.__setattr__(
-            self, "input_units", _labels(self.input_units or ("",) * m, "input_units", m, "")
-        )
+        for name, n in (("output_units", l), ("input_units", m)):
+            units = tuple(str(u) for u in (getattr(self, name) or ("",) * n))
+            if len(units) != n:
+                raise ShapeError(f"{name} must have {n} entries, got {len(units)}")
+            object.__setattr__(self, name, units)
         decay = float(self.window_decay)
         if not np.isfinite(decay) or decay < 0:
             raise ValueError(f"window_decay must be finite and >= 0 [1/s], got {decay}")
@@ -195,6 +202,109 @@ def _window(kind: str, n: int, fs: float, exponential_end: float) -> tuple[np.nd
     return np.exp(-decay * np.arange(n) / fs), float(decay)
 
 
+class WelchAverager:
+    """Accumulate segment spectra for H1/H2 and coherence, one segment at a time.
+
+    :func:`estimate_frf` feeds it the segments of arrays in memory; a reader of a long recording
+    feeds it segments read one by one (memory bounded by a segment).
+
+    Parameters
+    ----------
+    n_inputs, n_outputs : int
+        References ``m`` and responses ``l``.
+    fs : float
+        Sample rate [Hz].
+    nperseg : int
+        Segment length [samples].
+    window, exponential_end, force_window, estimator
+        As in :func:`estimate_frf`.
+    """
+
+    def __init__(self, n_inputs: int, n_outputs: int, fs: float, nperseg: int, *,
+                 window: str = "hann", exponential_end: float = 0.01,
+                 force_window: float | None = None, estimator: str = "H1") -> None:
+        check_choice(window, "window", WINDOWS)
+        check_choice(estimator, "estimator", ESTIMATORS)
+        self.fs = float(fs)
+        if not np.isfinite(self.fs) or self.fs <= 0:
+            raise ValueError(f"fs must be a positive sample rate [Hz], got {fs}")
+        if estimator == "H2" and n_inputs != 1:
+            raise ValueError(f"estimator 'H2' needs exactly one reference, got {n_inputs}")
+        self.m, self.l, self.nperseg = int(n_inputs), int(n_outputs), int(nperseg)
+        self.window, self.estimator = window, estimator
+        self.w, self.decay = _window(window, self.nperseg, self.fs, exponential_end)
+        self.wx = self.w.copy()
+        if force_window is not None:
+            if window != "exponential":
+                raise ValueError("force_window applies to the exponential (impact) window only")
+            self.wx[round(force_window * self.fs):] = 0.0
+        n_f = self.nperseg // 2 + 1
+        self.Gxx = np.zeros((n_f, self.m, self.m), dtype=complex)
+        self.Gyx = np.zeros((n_f, self.l, self.m), dtype=complex)
+        self.Gyy = np.zeros((n_f, self.l), dtype=float)
+        self.count = 0
+
+    def add(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Add one segment: references ``(nperseg, m)`` and responses ``(nperseg, l)``."""
+        if x.shape != (self.nperseg, self.m) or y.shape != (self.nperseg, self.l):
+            raise ShapeError(
+                f"segment must be x {(self.nperseg, self.m)} and y {(self.nperseg, self.l)}, got "
+                f"{x.shape} and {y.shape}"
+            )
+        X = np.fft.rfft(self.wx[:, None] * x, axis=0)  # (n_f, m)
+        Y = np.fft.rfft(self.w[:, None] * y, axis=0)  # (n_f, l)
+        self.Gxx += X[:, :, None] * X.conj()[:, None, :]
+        self.Gyx += Y[:, :, None] * X.conj()[:, None, :]
+        self.Gyy += np.abs(Y) ** 2
+        self.count += 1
+
+    def result(self, **labels: Any) -> FRFData:
+        """The FRFs and multiple coherence of the segments so far (labels as in FRFData)."""
+        if self.count < self.m:
+            raise ValueError(
+                f"{self.count} segment(s) cannot separate {self.m} references: need at least "
+                f"{self.m} averages (longer record or shorter nperseg)"
+            )
+        # lines whose G_xx is (numerically) singular carry no information on H: a reference
+        # power below 1e-10 of the largest line's (1e-5 in amplitude, far below any noise floor
+        # of real data) gives H = 0 and coherence 0 there, listed in extra["unexcited_lines"]
+        eig = np.linalg.eigvalsh(self.Gxx)
+        excited = eig[:, 0] > 1e-10 * max(float(eig[:, -1].max()), np.finfo(float).tiny)
+        if not excited.any():
+            raise ValueError("the references carry no excitation (G_xx = 0 at every line)")
+        H1 = np.zeros_like(self.Gyx)
+        # H1 Gxx = Gyx  ->  H1^T = Gxx^-T Gyx^T, solved line by line
+        H1[excited] = np.swapaxes(np.linalg.solve(
+            np.swapaxes(self.Gxx[excited], 1, 2), np.swapaxes(self.Gyx[excited], 1, 2)), 1, 2)
+        if self.estimator == "H1":
+            H = H1
+        else:
+            H = np.zeros_like(H1)
+            H[excited, :, 0] = self.Gyy[excited] / self.Gyx[excited, :, 0].conj()
+            H[~np.isfinite(H)] = 0.0
+        # multiple coherence: (H1 Gxx H1^H)_oo / Gyy_oo
+        explained = np.einsum("koi,kij,koj->ko", H1, self.Gxx, H1.conj()).real
+        with np.errstate(divide="ignore", invalid="ignore"):
+            coherence = np.where(self.Gyy > 0, explained / self.Gyy, 0.0)
+        coherence[~excited] = 0.0
+        f = np.arange(self.nperseg // 2 + 1) * self.fs / self.nperseg
+        extra = {"unexcited_lines": np.flatnonzero(~excited).tolist()} if not excited.all() else {}
+        return FRFData(
+            f=f, H=H, coherence=np.clip(coherence, 0.0, 1.0), estimator=self.estimator,
+            window=self.window, window_decay=self.decay, n_averages=self.count, fs=self.fs,
+            nperseg=self.nperseg, extra=extra, **labels,
+        )
+
+
+def segment_starts(n: int, nperseg: int, noverlap: int) -> range:
+    """Start indices of the full segments of a record of ``n`` samples."""
+    if not 2 <= nperseg <= n:
+        raise ValueError(f"nperseg must be between 2 and the record length {n}, got {nperseg}")
+    if not 0 <= noverlap < nperseg:
+        raise ValueError(f"noverlap must be in [0, nperseg), got {noverlap}")
+    return range(0, n - nperseg + 1, nperseg - noverlap)
+
+
 def estimate_frf(
     x: np.ndarray,
     y: np.ndarray,
@@ -258,8 +368,14 @@ def estimate_frf(
     Raises
     ------
     ValueError
-        Fewer segments than references (``G_xx`` singular), inconsistent shapes, H2 with more than
-        one reference, or references without excitation.
+        Fewer segments than references (``G_xx`` singular at every line), inconsistent shapes,
+        H2 with more than one reference, or references without any excitation.
+
+    Notes
+    -----
+    Lines where ``G_xx`` is singular (no excitation: outside the excited band, at the spectral
+    zeros of an impact pulse) get ``H = 0`` and coherence 0; their indices are listed in
+    ``extra["unexcited_lines"]``.
 
     Examples
     --------
@@ -270,78 +386,28 @@ def estimate_frf(
     >>> bool(np.allclose(frf.H[1:-1, 0, 0], 2.0))
     True
     """
-    check_choice(window, "window", WINDOWS)
-    check_choice(estimator, "estimator", ESTIMATORS)
     x = as_float_array(x, "x", ndim=2)
     y = as_float_array(y, "y", shape=(x.shape[0], None))
-    fs = float(fs)
-    if not np.isfinite(fs) or fs <= 0:
-        raise ValueError(f"fs must be a positive sample rate [Hz], got {fs}")
-    n, m = x.shape
-    l = y.shape[1]
-    if estimator == "H2" and m != 1:
-        raise ValueError(f"estimator 'H2' needs exactly one reference, got {m}")
+    n = x.shape[0]
     nperseg = n if nperseg is None else int(nperseg)
-    if not 2 <= nperseg <= n:
-        raise ValueError(f"nperseg must be between 2 and the record length {n}, got {nperseg}")
+    avg = WelchAverager(x.shape[1], y.shape[1], fs, nperseg, window=window,
+                        exponential_end=exponential_end, force_window=force_window,
+                        estimator=estimator)
     if starts is None:
         if noverlap is None:
             noverlap = nperseg // 2 if window == "hann" else 0
-        if not 0 <= noverlap < nperseg:
-            raise ValueError(f"noverlap must be in [0, nperseg), got {noverlap}")
-        starts = range(0, n - nperseg + 1, nperseg - noverlap)
+        starts = segment_starts(n, nperseg, noverlap)
     starts = [int(s) for s in starts]
     if not starts or min(starts) < 0 or max(starts) + nperseg > n:
         raise ValueError(
             f"segment starts must lie in [0, {n - nperseg}] for nperseg={nperseg}, got "
             f"{starts[:3]}{'...' if len(starts) > 3 else ''}"
         )
-    if len(starts) < m:
-        raise ValueError(
-            f"{len(starts)} segment(s) cannot separate {m} references: need at least {m} "
-            "averages (longer record or shorter nperseg)"
-        )
-    w, decay = _window(window, nperseg, fs, exponential_end)
-    wx = w.copy()
-    if force_window is not None:
-        if window != "exponential":
-            raise ValueError("force_window applies to the exponential (impact) window only")
-        wx[round(force_window * fs):] = 0.0
-    n_f = nperseg // 2 + 1
-    Gxx = np.zeros((n_f, m, m), dtype=complex)
-    Gyx = np.zeros((n_f, l, m), dtype=complex)
-    Gyy = np.zeros((n_f, l), dtype=float)
     for s in starts:
-        X = np.fft.rfft(wx[:, None] * x[s:s + nperseg], axis=0)  # (n_f, m)
-        Y = np.fft.rfft(w[:, None] * y[s:s + nperseg], axis=0)  # (n_f, l)
-        Gxx += X[:, :, None] * X.conj()[:, None, :]
-        Gyx += Y[:, :, None] * X.conj()[:, None, :]
-        Gyy += np.abs(Y) ** 2
-    power = np.einsum("kii->k", Gxx).real
-    if np.any(power[1:] <= 0):
-        raise ValueError("the references carry no excitation at some frequencies (G_xx = 0)")
-    if estimator == "H1":
-        # H Gxx = Gyx  ->  H^T = Gxx^-T Gyx^T, solved line by line
-        H = np.linalg.solve(np.swapaxes(Gxx, 1, 2), np.swapaxes(Gyx, 1, 2))
-        H = np.swapaxes(H, 1, 2)
-    else:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            H = (Gyy / Gyx[:, :, 0].conj())[:, :, None]
-        H[~np.isfinite(H)] = 0.0
-    H1 = H if estimator == "H1" else np.swapaxes(
-        np.linalg.solve(np.swapaxes(Gxx, 1, 2), np.swapaxes(Gyx, 1, 2)), 1, 2
-    )
-    # multiple coherence: (H1 Gxx H1^H)_oo / Gyy_oo
-    explained = np.einsum("koi,kij,koj->ko", H1, Gxx, H1.conj()).real
-    with np.errstate(divide="ignore", invalid="ignore"):
-        coherence = np.where(Gyy > 0, explained / Gyy, 0.0)
-    coherence = np.clip(coherence, 0.0, 1.0)
-    f = np.arange(n_f) * fs / nperseg
-    return FRFData(
-        f=f, H=H, coherence=coherence, outputs=outputs, inputs=inputs, output_dofs=output_dofs,
-        input_dofs=input_dofs, output_units=output_units, input_units=input_units,
-        estimator=estimator, window=window, window_decay=decay, n_averages=len(starts), fs=fs,
-        nperseg=nperseg, source=source,
+        avg.add(x[s:s + nperseg], y[s:s + nperseg])
+    return avg.result(
+        outputs=outputs, inputs=inputs, output_dofs=output_dofs, input_dofs=input_dofs,
+        output_units=output_units, input_units=input_units, source=source,
     )
 
 

@@ -1553,7 +1553,7 @@ class RepairReport:
     Attributes
     ----------
     complete : bool
-        The source had its summary (nothing was cut off).
+        The source had its footer and summary (nothing was cut off).
     samples : mapping of str to int
         Recovered samples per time group.
     blocks : mapping of str to int
@@ -1561,7 +1561,7 @@ class RepairReport:
     attachments : tuple of str
         Recovered attachments.
     lost_bytes : int
-        Bytes after the last complete record (the cut-off part).
+        Bytes of the source after its last complete data record (0 when complete).
     output : pathlib.Path
     """
 
@@ -1690,11 +1690,16 @@ def _copy(src: Path, dst: Path, *, skip_topics: Sequence[str] = (), strict: bool
         if fh.read(8) != MAGIC:
             raise RecordingError(f"{src} is not an MCAP recording (no MCAP magic at the start)")
         size = os.fstat(fh.fileno()).st_size
-        end, complete = 8, False
+        try:
+            _check_structure(fh, src)
+            complete = True
+        except RecordingError:
+            complete = False
+        end, data_end = 8, False
         try:
             for pos, opcode, length in _scan(fh, size):
                 if opcode == Opcode.DATA_END:
-                    complete, end = True, pos
+                    data_end, end = True, pos + 9 + length
                     break
                 fh.seek(pos + 9)
                 try:
@@ -1709,7 +1714,7 @@ def _copy(src: Path, dst: Path, *, skip_topics: Sequence[str] = (), strict: bool
                 raise RecordingError(
                     f"{src} cannot be repaired: it ends before its setup record ({size} bytes)"
                 )
-            if strict and not complete:
+            if strict and not (complete and data_end):
                 raise TruncatedRecordingError(f"{src} was cut off mid-write; run 'piezo repair'")
             groups = copier.groups.values()
             samples = {g.name: g.n_samples for g in groups}

@@ -1,0 +1,265 @@
+"""Ingest lab files (UFF, DAQ CSV) into one recording: streaming, atomic, inputs untouched.
+
+:func:`ingest` reads every input's layout first (UFF datasets, CSV header), merges their channel
+maps (optionally checked against a channel-map file), then streams the time data chunk by
+chunk into a :class:`~ident.recording.RecordingWriter`, adds the FRF and mode sets of UFF files,
+and attaches every input byte for byte with its SHA-256. Any error aborts the writer: no output
+file is left, and an existing one is not touched.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from .daqcsv import iter_csv, read_csv_header
+from .provenance import package_version
+from .recording import ChannelInfo, RecordingWriter, TestSetup
+from .uff import UFFFile, read_uff
+from .validation import check_choice
+
+__all__ = ["FORMATS", "detect_format", "ingest", "load_channel_map"]
+
+FORMATS = ("uff", "csv")
+_UFF_SUFFIXES = {".uff", ".unv", ".uf", ".bunv"}
+_CSV_SUFFIXES = {".csv", ".txt", ".tsv"}
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """``"uff"`` or ``"csv"`` from the suffix, else from the first line of the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"input {p} does not exist")
+    suffix = p.suffix.lower()
+    if suffix in _UFF_SUFFIXES:
+        return "uff"
+    if suffix in _CSV_SUFFIXES:
+        return "csv"
+    with open(p, "rb") as fh:
+        first = fh.readline()
+    if first.rstrip(b"\r\n").strip() == b"-1":
+        return "uff"
+    raise ValueError(f"{p}: cannot tell the format (not .uff/.unv/.csv and no UFF delimiter)")
+
+
+def load_channel_map(path: str | os.PathLike[str]) -> tuple[ChannelInfo, ...]:
+    """Read a channel map: JSON (a list of channel records) or CSV (one row per channel).
+
+    The fields are those of :class:`~ident.recording.ChannelInfo` (``name`` and ``unit``
+    required; ``quantity``, ``role``, ``location``, ``direction``, ``dof``, ``sensitivity``,
+    ``sensitivity_unit`` optional).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"channel map {p} does not exist")
+    try:
+        if p.suffix.lower() == ".json":
+            records = json.loads(p.read_text(encoding="utf-8"))
+            if isinstance(records, dict) and "channels" in records:
+                records = records["channels"]
+        else:
+            frame = pd.read_csv(p, dtype=str, keep_default_na=False)
+            records = frame.to_dict(orient="records")
+            for r in records:
+                if r.get("sensitivity", "") == "":
+                    r.pop("sensitivity", None)
+    except (json.JSONDecodeError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ValueError(f"channel map {p} is not readable: {exc}") from exc
+    if not isinstance(records, list):
+        raise ValueError(f"channel map {p} must be a list of channels")
+    try:
+        channels = tuple(ChannelInfo.from_dict(r) for r in records)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"channel map {p}: {exc}") from exc
+    names = [c.name for c in channels]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"channel map {p}: duplicate channel names {dup}")
+    return channels
+
+
+def _group_name(stem: str, k: int, n: int) -> str:
+    base = re.sub(r"[^A-Za-z0-9_.\-]+", "_", stem).strip("_") or "data"
+    return base if n == 1 else f"{base}.{k + 1}"
+
+
+def _merge_channels(
+    found: Sequence[ChannelInfo], user: Sequence[ChannelInfo] | None, source: str
+) -> tuple[ChannelInfo, ...]:
+    merged: dict[str, ChannelInfo] = {}
+    for c in found:
+        if c.name in merged and merged[c.name].unit != c.unit:
+            raise ValueError(
+                f"{source}: channel {c.name!r} appears in two inputs with units "
+                f"{merged[c.name].unit!r} and {c.unit!r}"
+            )
+        merged.setdefault(c.name, c)
+    if user is None:
+        return tuple(merged.values())
+    umap = {c.name: c for c in user}
+    missing = sorted(set(merged) - set(umap))
+    extra = sorted(set(umap) - set(merged))
+    if missing or extra:
+        raise ValueError(
+            f"the channel map does not match the data: channels in the data but not in the map: "
+            f"{missing}; in the map but not in the data: {extra}"
+        )
+    out = []
+    for name, c in merged.items():
+        u = umap[name]
+        if u.unit != c.unit:
+            raise ValueError(
+                f"the channel map does not match the data: channel {name!r} is in {c.unit!r} in "
+                f"{source}, the map says {u.unit!r}"
+            )
+        attrs = dict(c.attributes)
+        attrs.update(u.attributes)
+        out.append(ChannelInfo(**{**u.to_dict(), "attributes": attrs}))
+    return tuple(out)
+
+
+def ingest(
+    paths: Sequence[str | os.PathLike[str]],
+    output: str | os.PathLike[str],
+    *,
+    channel_map: str | os.PathLike[str] | Sequence[ChannelInfo] | None = None,
+    setup: Mapping[str, Any] | None = None,
+    fs: float | None = None,
+    dtype: Literal["float32", "float64"] = "float64",
+    preview_rate: float | None = None,
+    chunk_rows: int = 1 << 16,
+    progress: Callable[[int], None] | None = None,
+) -> Path:
+    """Ingest lab files into one recording (atomic; inputs are only read).
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        UFF (``.uff``, ``.unv``) and DAQ CSV (``.csv``) files of one test.
+    output : path-like
+        The ``.mcap`` recording to write.
+    channel_map : path-like or sequence of ChannelInfo, optional, keyword-only
+        Channel map replacing the one found in the files; its names and units must match the
+        data exactly.
+    setup : mapping, optional, keyword-only
+        Setup fields to set (``structure``, ``date``, ``operator``, ``excitation``, ``notes``).
+    fs : float, optional, keyword-only
+        Sample rate [Hz] of CSV inputs (instead of a comment or the estimate).
+    dtype : {"float32", "float64"}, keyword-only
+        Storage type of CSV samples (UFF keeps its own precision).
+    preview_rate : float, optional, keyword-only
+        Rate [Hz] of a min/max preview topic per group.
+    chunk_rows : int, keyword-only
+        Samples per chunk while streaming (bounds the memory).
+    progress : callable, optional, keyword-only
+        Called with the number of samples written after each chunk.
+
+    Returns
+    -------
+    pathlib.Path
+        The recording.
+
+    Raises
+    ------
+    ValueError
+        Bad input (truncated, corrupt, non-uniform time, NaN, duplicate channels, unknown
+        units, a channel map that does not match), named with the file; no output is written.
+    """
+    check_choice(dtype, "dtype", ("float32", "float64"))
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    inputs = [Path(p) for p in paths]
+    if not inputs:
+        raise ValueError("ingest needs at least one input file")
+    out = Path(output)
+    if any(p.resolve() == out.resolve() for p in inputs if p.exists()):
+        raise ValueError(f"output {out} is one of the inputs")
+    layouts: list[tuple[Path, str, Any]] = []
+    found: list[ChannelInfo] = []
+    extra: dict[str, Any] = {}
+    geometry: dict = {}
+    for p in inputs:
+        kind = detect_format(p)
+        if kind == "uff":
+            u = read_uff(p)
+            layouts.append((p, kind, u))
+            found += list(u.channels)
+            geometry.update(u.geometry)
+            if u.info:
+                extra[p.name] = u.info
+        else:
+            c = read_csv_header(p, fs=fs)
+            layouts.append((p, kind, c))
+            found += list(c.channels)
+            if c.meta:
+                extra[p.name] = {"csv_comments": dict(c.meta), "fs_source": c.fs_source}
+    user = None
+    if channel_map is not None:
+        user = (load_channel_map(channel_map) if isinstance(channel_map, (str, os.PathLike))
+                else tuple(channel_map))
+    channels = _merge_channels(found, user, ", ".join(p.name for p in inputs))
+    fields = _setup_fields(layouts)
+    fields.update(dict(setup or {}))
+    rates = [g.fs for _, k, lay in layouts for g in (lay.groups if k == "uff" else [lay])]
+    test_setup = TestSetup(channels=channels, geometry=geometry, extra=extra,
+                           sample_rate=rates[0] if rates else None, **fields)
+    t0s = [g.t0 for _, k, lay in layouts for g in (lay.groups if k == "uff" else [lay])]
+    offset = max(0, math.ceil(-min(t0s, default=0.0) * 1e9))
+    provenance = {"producer": "piezo-vibration", "version": package_version(),
+                  "command": "ingest", "inputs": [p.name for p in inputs],
+                  "options": {"fs": fs, "dtype": dtype, "chunk_rows": chunk_rows}}
+    with RecordingWriter(out, test_setup, log_time_offset_ns=offset,
+                         provenance=provenance) as rec:
+        for p, kind, lay in layouts:
+            if kind == "uff":
+                _write_uff(rec, p, lay, preview_rate, chunk_rows, progress)
+            else:
+                g = rec.time_group(_group_name(p.stem, 0, 1), [c.name for c in lay.channels],
+                                   lay.fs, t0=lay.t0, dtype=dtype, preview_rate=preview_rate)
+                for block in iter_csv(lay, chunk_rows=chunk_rows, dtype=np.dtype(dtype)):
+                    g.write(block)
+                    if progress is not None:
+                        progress(block.shape[0])
+                g.close()
+        for p in inputs:
+            rec.attach_file(p, media_type="text/csv" if detect_format(p) == "csv"
+                            else "application/x-uff")
+    return out
+
+
+def _write_uff(rec: RecordingWriter, p: Path, u: UFFFile, preview_rate, chunk_rows,
+               progress) -> None:
+    for k, g in enumerate(u.groups):
+        w = rec.time_group(_group_name(p.stem, k, len(u.groups)), g.channels, g.fs, t0=g.t0,
+                           dtype=g.dtype, preview_rate=preview_rate)
+        for block in u.iter_group(g, chunk=chunk_rows):
+            w.write(block)
+            if progress is not None:
+                progress(block.shape[0])
+        w.close()
+    for k, frf in enumerate(u.frfs):
+        rec.add_frf(frf, _group_name(p.stem, k, len(u.frfs)))
+    if u.modes is not None:
+        rec.add_modes(u.modes, _group_name(p.stem, 0, 1) + ".uff55")
+
+
+def _setup_fields(layouts: Sequence[tuple[Path, str, Any]]) -> dict[str, Any]:
+    fields: dict[str, Any] = {}
+    for _, kind, lay in layouts:
+        if kind == "uff" and "uff151" in lay.info:
+            h = lay.info["uff151"]
+            fields.setdefault("structure", h.get("model_name", ""))
+            fields.setdefault("date", h.get("date_db_created", ""))
+        if kind == "csv":
+            for key in ("structure", "date", "operator", "notes"):
+                if key in lay.meta:
+                    fields.setdefault(key, lay.meta[key])
+    return fields

@@ -1,0 +1,166 @@
+"""Figures of a modal test: stabilization diagram, FRF magnitude and phase, coherence.
+
+Every function takes ``ax=None`` (a new figure is made) and returns what it drew.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import PathCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .atomic import atomic_write_bytes
+from .frf import FRFData
+from .modal import STATUS_LABELS, ModalResult, StabilizationDiagram
+
+__all__ = ["plot_coherence", "plot_frf", "plot_stabilization", "save_figure"]
+
+_STYLE = {
+    "o": {"marker": ".", "color": "0.7", "label": "new"},
+    "f": {"marker": "x", "color": "tab:blue", "label": "stable frequency"},
+    "fd": {"marker": "+", "color": "tab:green", "label": "stable frequency, damping"},
+    "fv": {"marker": "^", "color": "tab:orange", "label": "stable frequency, vector"},
+    "s": {"marker": "o", "color": "tab:red", "label": "stable"},
+}
+
+
+def _axes(ax: Axes | None, size=(7.0, 4.0)) -> Axes:
+    if ax is not None:
+        return ax
+    return Figure(figsize=size, layout="constrained").add_subplot()
+
+
+def plot_stabilization(
+    diagram: StabilizationDiagram,
+    *,
+    frf: FRFData | None = None,
+    modes: ModalResult | None = None,
+    ax: Axes | None = None,
+) -> dict[str, object]:
+    """Stabilization diagram: poles by model order and frequency, classed by stability.
+
+    Parameters
+    ----------
+    diagram : StabilizationDiagram
+    frf : FRFData, optional, keyword-only
+        Adds the sum of ``|H|`` over all FRFs (log scale, right axis) as a mode indicator.
+    modes : ModalResult, optional, keyword-only
+        Marks the selected modes with vertical lines.
+    ax : matplotlib.axes.Axes, optional, keyword-only
+
+    Returns
+    -------
+    dict
+        ``"poles"``: the scatter of each stability class (``PathCollection``), ``"frf"``: the
+        mode-indicator line or None, ``"modes"``: the mode lines.
+    """
+    ax = _axes(ax)
+    drawn: dict[str, PathCollection] = {}
+    for code, name in enumerate(STATUS_LABELS):
+        f, n = [], []
+        for order, lam, st in zip(diagram.orders, diagram.lam, diagram.status, strict=True):
+            sel = st == code
+            f.extend(np.abs(lam[sel]) / (2 * np.pi))
+            n.extend([order] * int(sel.sum()))
+        style = _STYLE[name]
+        drawn[name] = ax.scatter(f, n, s=14, marker=style["marker"], color=style["color"],
+                                 label=style["label"], linewidths=0.8)
+    ax.set_xlim(diagram.fmin, diagram.fmax)
+    ax.set_xlabel("frequency f [Hz]")
+    ax.set_ylabel(f"model order ({diagram.method})")
+    ax.legend(loc="upper left", fontsize="small")
+    line = None
+    if frf is not None:
+        twin = ax.twinx()
+        keep = (frf.f >= diagram.fmin) & (frf.f <= diagram.fmax)
+        (line,) = twin.semilogy(frf.f[keep], np.abs(frf.H[keep]).sum(axis=(1, 2)), color="0.3",
+                                linewidth=0.8)
+        twin.set_ylabel("sum of |H|")
+    mode_lines: list[Line2D] = []
+    if modes is not None:
+        for f in modes.f:
+            mode_lines.append(ax.axvline(f, color="k", linestyle="--", linewidth=0.6))
+    return {"poles": drawn, "frf": line, "modes": mode_lines}
+
+
+def plot_frf(
+    frf: FRFData,
+    *,
+    output: int = 0,
+    input: int = 0,
+    modes: ModalResult | None = None,
+    ax: Axes | None = None,
+    phase_ax: Axes | None = None,
+) -> list[Line2D]:
+    """Magnitude (and, with ``phase_ax``, phase) of one FRF; optionally the modal synthesis.
+
+    Parameters
+    ----------
+    frf : FRFData
+    output, input : int, keyword-only
+        Response and reference index.
+    modes : ModalResult, optional, keyword-only
+        Overlays ``sum_r R_r / (j w - lam_r) + conj`` of the modes (needs participation factors).
+    ax, phase_ax : matplotlib.axes.Axes, optional, keyword-only
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+    """
+    if not (0 <= output < frf.n_outputs and 0 <= input < frf.n_inputs):
+        raise ValueError(
+            f"output must be in [0, {frf.n_outputs}) and input in [0, {frf.n_inputs}), got "
+            f"{output}, {input}"
+        )
+    ax = _axes(ax)
+    h = frf.H[:, output, input]
+    name = f"{frf.outputs[output]} / {frf.inputs[input]}"
+    lines = ax.semilogy(frf.f, np.abs(h), label=name, linewidth=0.9)
+    if modes is not None:
+        if modes.L is None or modes.phi.shape[0] != frf.n_outputs:
+            raise ValueError("the modes need participation factors at the FRF's DOFs to overlay")
+        jw = 1j * 2 * np.pi * frf.f[:, None]
+        lam = modes.lam[None, :] - frf.window_decay
+        R = modes.phi[output] * modes.L[:, input]
+        synth = (R / (jw - lam) + R.conj() / (jw - lam.conj())).sum(axis=1)
+        lines += ax.semilogy(frf.f, np.abs(synth), "--", label="modal synthesis", linewidth=0.9)
+    ax.set_xlabel("frequency f [Hz]")
+    unit = f"{frf.output_units[output]}/{frf.input_units[input]}".strip("/")
+    ax.set_ylabel(f"|H| [{unit}]" if unit else "|H|")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    if phase_ax is not None:
+        lines += phase_ax.plot(frf.f, np.degrees(np.angle(h)), linewidth=0.9)
+        phase_ax.set_xlabel("frequency f [Hz]")
+        phase_ax.set_ylabel("phase [deg]")
+        phase_ax.grid(True, alpha=0.3)
+    return lines
+
+
+def plot_coherence(frf: FRFData, *, output: int = 0, ax: Axes | None = None) -> Line2D:
+    """Multiple coherence of one response."""
+    if frf.coherence is None:
+        raise ValueError("this FRF set has no coherence")
+    if not 0 <= output < frf.n_outputs:
+        raise ValueError(f"output must be in [0, {frf.n_outputs}), got {output}")
+    ax = _axes(ax)
+    (line,) = ax.plot(frf.f, frf.coherence[:, output], linewidth=0.9, label=frf.outputs[output])
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("frequency f [Hz]")
+    ax.set_ylabel("coherence [-]")
+    ax.grid(True, alpha=0.3)
+    return line
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> Path:
+    """Render ``fig`` as PNG in memory and write it atomically."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)

@@ -1,0 +1,882 @@
+"""Universal file format (UFF): ingest of datasets 58/58b, 55, 15/2411, 151, 164 and export to 58.
+
+Reading is streaming: :func:`scan_uff` walks the file once, line by line, and skips the binary
+data of 58b datasets by their byte count (so binary data that happens to contain the bytes of a
+``-1`` delimiter cannot end a dataset early); the data of dataset 58 are then read in chunks
+(:class:`UFFValues`). Headers and the small datasets are decoded by pyuff's dataset readers, so
+the field layout follows pyuff. Three pyuff pitfalls are avoided on purpose:
+
+* the abscissa increment is printed as E13.5 (6 digits): the sample rate and frequency step are
+  recovered as the simplest value that prints to the same digits (``1/25600 s`` -> 25600 Hz),
+  and the number of points is taken from the header, never from ``(x_max - x_min) / dx``;
+* single precision (ordinate types 2 and 5) is kept as float32, bit for bit; pyuff's writer
+  would write 58b float32 data as doubles under a single-precision header;
+* pyuff's binary writer reopens the file in overwrite mode after the header; the writer here
+  writes header and data through one stream (and atomically).
+
+References
+----------
+UFF dataset descriptions (SDRL, University of Cincinnati), as distributed with pyuff
+(``pyuff.datasets.dataset_58.get_structure_58()``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from pyuff.datasets.dataset_15 import _extract15
+from pyuff.datasets.dataset_55 import _extract55
+from pyuff.datasets.dataset_58 import _extract58
+from pyuff.datasets.dataset_151 import _extract151
+from pyuff.datasets.dataset_164 import _extract164
+from pyuff.datasets.dataset_2411 import _extract2411
+
+from .atomic import atomic_output
+from .frf import FRFData
+from .modal import ModalResult
+from .recording import ChannelInfo, Recording, UnitError, normalize_unit
+
+__all__ = [
+    "DIRECTIONS",
+    "SPEC_DATA_TYPES",
+    "UFFDataset",
+    "UFFError",
+    "UFFFile",
+    "UFFValues",
+    "export_uff",
+    "read_uff",
+    "scan_uff",
+    "snap_increment",
+    "write_uff58",
+]
+
+#: UFF direction codes (record 6, fields 7 and 10) and the labels used in DOF names.
+DIRECTIONS = {0: "", 1: "+X", -1: "-X", 2: "+Y", -2: "-Y", 3: "+Z", -3: "-Z",
+              4: "+RX", -4: "-RX", 5: "+RY", -5: "-RY", 6: "+RZ", -6: "-RZ"}
+_DIRECTION_CODES = {v: k for k, v in DIRECTIONS.items() if v}
+
+#: UFF specific data types (records 8-11, field 1) and the physical quantity they carry.
+SPEC_DATA_TYPES = {8: "displacement", 11: "velocity", 12: "acceleration", 13: "force",
+                   9: "force", 15: "pressure", 3: "strain", 17: "time", 18: "frequency"}
+_SPEC_CODES = {"displacement": 8, "velocity": 11, "acceleration": 12, "force": 13,
+               "pressure": 15, "strain": 3, "time": 17, "frequency": 18}
+#: SI units of the quantities when the axis label gives none (units code 1 of dataset 164).
+_SI_UNITS = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2", "force": "N",
+             "pressure": "Pa", "strain": "m/m"}
+_FUNC_KINDS = {1: "time", 4: "frf", 6: "coherence"}
+
+# ordinate data type -> (complex, numpy dtype of binary data, ASCII field widths per line)
+_ORD_TYPES = {2: (False, "f4"), 4: (False, "f8"), 5: (True, "f4"), 6: (True, "f8")}
+
+
+class UFFError(ValueError):
+    """A UFF file cannot be read: truncated, corrupt, or not supported."""
+
+
+@dataclass(frozen=True)
+class UFFDataset:
+    """One dataset of a UFF file, located by :func:`scan_uff`.
+
+    Attributes
+    ----------
+    index : int
+        Position in the file (0-based).
+    type : int
+        Dataset number (58, 55, 15, ...).
+    binary : bool
+        Dataset 58b.
+    start : int
+        Byte offset of the opening ``-1`` line.
+    data_start, data_end : int
+        Byte range of the data of a dataset 58 (0 for other datasets).
+    header : mapping
+        For dataset 58 the header fields (pyuff's names); for the other supported datasets the
+        whole dataset as pyuff decodes it; empty for unsupported datasets.
+    """
+
+    index: int
+    type: int
+    binary: bool
+    start: int
+    data_start: int
+    data_end: int
+    header: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _is_delimiter(line: bytes) -> bool:
+    s = line.rstrip(b"\r\n")
+    return s[:6] == b"    -1" and not s[6:].strip()
+
+
+def _decoders() -> dict[int, Callable[[str], dict]]:
+    return {55: _extract55, 15: _extract15, 2411: _extract2411, 151: _extract151,
+            164: _extract164}
+
+
+def scan_uff(path: str | os.PathLike[str]) -> tuple[UFFDataset, ...]:
+    """Locate the datasets of a UFF file in one streaming pass.
+
+    Raises
+    ------
+    UFFError
+        Not a UFF file, a dataset without its closing ``-1`` (truncated), a 58b dataset whose
+        binary data run past the end of the file, or a header pyuff cannot decode.
+    """
+    p = Path(path)
+    out: list[UFFDataset] = []
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        while True:
+            start = fh.tell()
+            line = fh.readline()
+            if not line:
+                break
+            if not line.strip():
+                continue
+            if not _is_delimiter(line):
+                raise UFFError(
+                    f"{p}: not a UFF file or corrupt: expected a '    -1' dataset delimiter at "
+                    f"byte {start}, found {line[:40]!r}"
+                )
+            id_line = fh.readline()
+            try:
+                dtype_no = int(id_line[:6])
+            except ValueError:
+                raise UFFError(
+                    f"{p}: corrupt dataset #{len(out) + 1} at byte {start}: no dataset number "
+                    f"in {id_line[:40]!r}"
+                ) from None
+            binary = id_line[6:7].lower() == b"b"
+            index = len(out)
+            where = f"{p}: dataset #{index + 1} (type {dtype_no}{'b' if binary else ''})"
+            if dtype_no == 58:
+                head = [line, id_line] + [fh.readline() for _ in range(11)]
+                if not head[-1]:
+                    raise UFFError(f"{where}: file truncated inside the header")
+                try:
+                    hdr = _extract58(b"".join(head), header_only=True)
+                except Exception as exc:  # pyuff raises bare Exception
+                    raise UFFError(f"{where}: corrupt header ({exc})") from None
+                data_start = fh.tell()
+                if binary:
+                    n_bytes = int(hdr["n_bytes"])
+                    if data_start + n_bytes > size:
+                        raise UFFError(
+                            f"{where}: file truncated: {n_bytes} bytes of binary data announced, "
+                            f"{size - data_start} left"
+                        )
+                    fh.seek(data_start + n_bytes)
+                    data_end = fh.tell()
+                    tail = fh.readline()
+                    if tail in (b"\n", b"\r\n"):
+                        tail = fh.readline()
+                    if not _is_delimiter(tail):
+                        raise UFFError(f"{where}: no closing '    -1' after the binary data "
+                                       "(corrupt byte count or truncated file)")
+                else:
+                    while True:
+                        data_end = fh.tell()
+                        tail = fh.readline()
+                        if not tail:
+                            raise UFFError(f"{where}: file truncated (no closing '    -1')")
+                        if _is_delimiter(tail):
+                            break
+                out.append(UFFDataset(index, 58, binary, start, data_start, data_end, hdr))
+                continue
+            lines = [line, id_line]
+            while True:
+                tail = fh.readline()
+                if not tail:
+                    raise UFFError(f"{where}: file truncated (no closing '    -1')")
+                if _is_delimiter(tail):
+                    break
+                lines.append(tail)
+            decoder = _decoders().get(dtype_no)
+            hdr: dict[str, Any] = {}
+            if decoder is not None:
+                try:
+                    hdr = decoder(b"".join(lines).decode("utf-8", errors="replace"))
+                except Exception as exc:  # pyuff raises bare Exception
+                    raise UFFError(f"{where}: corrupt dataset ({exc})") from None
+            out.append(UFFDataset(index, dtype_no, binary, start, 0, 0, hdr))
+    if not out:
+        raise UFFError(f"{p}: no UFF datasets found")
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Values of dataset 58
+# ---------------------------------------------------------------------------------------------
+def _layout(hdr: Mapping[str, Any]) -> tuple[bool, bool, int, str]:
+    """(complex, even, values per point, numpy float type) of a dataset 58 header."""
+    odt = int(hdr["ord_data_type"])
+    if odt not in _ORD_TYPES:
+        raise UFFError(f"unsupported ordinate data type {odt} (expected 2, 4, 5 or 6)")
+    cplx, ftype = _ORD_TYPES[odt]
+    even = int(hdr["abscissa_spacing"]) == 1
+    vpp = (2 if cplx else 1) + (0 if even else 1)
+    return cplx, even, vpp, ftype
+
+
+def _ascii_widths(hdr: Mapping[str, Any]) -> list[int]:
+    odt, even = int(hdr["ord_data_type"]), int(hdr["abscissa_spacing"]) == 1
+    if odt in (2, 5):
+        return [13] * 6
+    if even:
+        return [20] * 4
+    return [13, 20, 13, 20] if odt == 4 else [13, 20, 20]
+
+
+class UFFValues:
+    """Stream the values of one dataset 58, point by point, in chunks (bounded memory).
+
+    Parameters
+    ----------
+    path : path-like
+    dataset : UFFDataset
+        A dataset 58 from :func:`scan_uff`.
+
+    Notes
+    -----
+    :meth:`read` returns ``(n, values_per_point)`` arrays: ``y`` (real, even abscissa),
+    ``x, y`` (real, uneven), ``re, im`` (complex, even) or ``x, re, im`` (complex, uneven), in
+    float32 for single-precision datasets and float64 otherwise (the abscissa of an ASCII
+    uneven dataset is E13.5 text and read as the ordinate type).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], dataset: UFFDataset) -> None:
+        if dataset.type != 58:
+            raise ValueError(f"dataset #{dataset.index + 1} is of type {dataset.type}, not 58")
+        self.path = Path(path)
+        self.dataset = dataset
+        kind = "58b" if dataset.binary else "58"
+        self.where = f"{self.path}: dataset #{dataset.index + 1} ({kind})"
+        try:
+            self.complex, self.even, self.vpp, ftype = _layout(dataset.header)
+        except UFFError as exc:
+            raise UFFError(f"{self.where}: {exc}") from None
+        self.n_points = int(dataset.header["num_pts"])
+        order = "<" if int(dataset.header.get("byte_ordering", 1)) == 1 else ">"
+        self.file_dtype = np.dtype(order + ftype)
+        self.dtype = np.dtype(ftype)
+        self._pos = dataset.data_start
+        self._carry = np.zeros(0, dtype=np.float64)
+        self._done = 0
+        self._widths = _ascii_widths(dataset.header)
+        n_values = self.n_points * self.vpp
+        available = dataset.data_end - dataset.data_start
+        if dataset.binary and n_values * self.dtype.itemsize > available:
+            raise UFFError(
+                f"{self.where}: {self.n_points} points announced but only "
+                f"{available} bytes of data"
+            )
+
+    def read(self, n: int) -> np.ndarray:
+        """The next ``n`` points (fewer at the end), shape ``(n, values_per_point)``."""
+        n = min(int(n), self.n_points - self._done)
+        if n <= 0:
+            return np.zeros((0, self.vpp), dtype=self.dtype)
+        need = n * self.vpp
+        with open(self.path, "rb") as fh:
+            fh.seek(self._pos)
+            if self.dataset.binary:
+                raw = fh.read(need * self.dtype.itemsize)
+                if len(raw) != need * self.dtype.itemsize:
+                    raise UFFError(f"{self.where}: file truncated inside the binary data")
+                values = np.frombuffer(raw, dtype=self.file_dtype).astype(self.dtype)
+                self._pos = fh.tell()
+            else:
+                values = self._read_ascii(fh, need)
+        self._done += n
+        return values.reshape(n, self.vpp)
+
+    def _read_ascii(self, fh: IO[bytes], need: int) -> np.ndarray:
+        parts = [self._carry]
+        have = self._carry.size
+        width = sum(self._widths)
+        per_line = len(self._widths)
+        while have < need:
+            lines = []
+            budget = max(1, (need - have) // per_line + 1)
+            while len(lines) < budget:
+                if fh.tell() >= self.dataset.data_end:
+                    break
+                line = fh.readline()
+                if not line:
+                    break
+                lines.append(line.rstrip(b"\r\n"))
+            if not lines:
+                raise UFFError(
+                    f"{self.where}: {self.n_points} points announced, the data end after "
+                    f"{(self._done * self.vpp + have) // self.vpp} (truncated or corrupt)"
+                )
+            parts.append(self._parse(lines, width, per_line))
+            have += parts[-1].size
+        self._pos = fh.tell()
+        values = np.concatenate(parts)
+        self._carry = values[need:]
+        return values[:need].astype(self.dtype)
+
+    def _parse(self, lines: list[bytes], width: int, per_line: int) -> np.ndarray:
+        full = [ln[:width] for ln in lines if len(ln) >= width and not ln[width:].strip()]
+        try:
+            if len(full) == len(lines):
+                return self._parse_full(b"".join(full), per_line)
+            out = []
+            for ln in lines:
+                pos = 0
+                for w in self._widths:
+                    fieldb = ln[pos:pos + w]
+                    pos += w
+                    if fieldb.strip():
+                        out.append(float(fieldb.replace(b"D", b"E").replace(b"d", b"E")))
+            return np.array(out, dtype=np.float64)
+        except ValueError:
+            raise UFFError(f"{self.where}: corrupt number in the ASCII data") from None
+
+    def _parse_full(self, blob: bytes, per_line: int) -> np.ndarray:
+        blob = blob.replace(b"D", b"E").replace(b"d", b"E")
+        if len(set(self._widths)) == 1:
+            return np.frombuffer(blob, dtype=f"S{self._widths[0]}").astype(np.float64)
+        dt = np.dtype([(f"f{i}", f"S{w}") for i, w in enumerate(self._widths)])
+        rec = np.frombuffer(blob, dtype=dt)
+        cols = [rec[f"f{i}"].astype(np.float64) for i in range(per_line)]
+        return np.stack(cols, axis=1).ravel()
+
+
+# ---------------------------------------------------------------------------------------------
+# Interpretation: channels, time groups, FRF sets, modes, geometry
+# ---------------------------------------------------------------------------------------------
+def snap_increment(printed: float, *, rate: bool = False) -> float:
+    """The simplest value that prints as ``printed`` in E13.5 (pyuff's abscissa format).
+
+    With ``rate``, the result is the sample rate ``1/dt`` [Hz]: an integer when one prints to
+    the same digits (``3.90625E-05`` -> 25600 Hz); otherwise the increment with the smallest
+    denominator that does (``1.95313E-01`` -> 25/128).
+    """
+    printed = float(printed)
+    if printed <= 0:
+        raise ValueError(f"abscissa increment must be positive, got {printed}")
+
+    def same(x: float) -> bool:
+        return f"{x:13.5E}" == f"{printed:13.5E}"
+
+    if rate:
+        fs = round(1.0 / printed)
+        if fs > 0 and same(1.0 / fs):
+            return float(fs)
+    for bound in (1, 10, 100, 1000, 10**4, 10**5, 10**6, 10**7, 10**8):
+        cand = Fraction(printed).limit_denominator(bound)
+        if cand > 0 and same(float(cand)):
+            return float(1 / cand) if rate else float(cand)
+    return 1.0 / printed if rate else printed
+
+
+def _label(value: Any) -> str:
+    s = str(value or "").strip()
+    return "" if s.upper() == "NONE" else s
+
+
+def _dof(node: Any, direction: Any) -> str:
+    return f"{int(node)}{DIRECTIONS.get(int(direction), f'dir{int(direction)}')}"
+
+
+def _unit(hdr: Mapping[str, Any], axis: str, where: str, units_code: int) -> tuple[str, str]:
+    """(unit, quantity) of the ordinate or denominator axis of a dataset 58 header."""
+    label = _label(hdr.get(f"{axis}_axis_units_lab"))
+    spec = int(hdr.get(f"{axis}_spec_data_type", 0) or 0)
+    quantity = SPEC_DATA_TYPES.get(spec, "")
+    if label:
+        unit = normalize_unit(label, where=where)
+        return unit, quantity if quantity and quantity not in ("time", "frequency") else ""
+    if quantity in _SI_UNITS and units_code == 1:
+        return _SI_UNITS[quantity], quantity
+    raise UnitError(
+        f"{where}: unknown units: no {axis} unit label and specific data type {spec}"
+        + ("" if units_code == 1 else f" in unit system {units_code}")
+    )
+
+
+_KEEP = ("id1", "id2", "id3", "id4", "id5", "func_id", "ver_num", "load_case_id",
+         "rsp_ent_name", "rsp_node", "rsp_dir", "ref_ent_name", "ref_node", "ref_dir",
+         "z_axis_value")
+
+
+def _attributes(hdr: Mapping[str, Any]) -> dict[str, str]:
+    out = {f"uff.{k}": str(hdr[k]) for k in _KEEP if k in hdr}
+    for axis in ("abscissa", "ordinate", "orddenom", "z_axis"):
+        for part in ("spec_data_type", "len_unit_exp", "force_unit_exp", "temp_unit_exp",
+                     "axis_lab", "axis_units_lab"):
+            key = f"{axis}_{part}"
+            if key in hdr:
+                out[f"uff.{key}"] = str(hdr[key])
+    return out
+
+
+@dataclass(frozen=True)
+class _TimeGroup:
+    name: str
+    fs: float
+    t0: float
+    n_samples: int
+    dtype: str
+    datasets: tuple[UFFDataset, ...]
+    channels: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class UFFFile:
+    """What a UFF file holds, as read by :func:`read_uff` (time data are not loaded).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    datasets : tuple of UFFDataset
+    channels : tuple of ChannelInfo
+        One per time history (dataset 58, function type 1).
+    groups : tuple
+        Time groups: histories sharing start, rate, length and precision (each with ``name``,
+        ``fs`` [Hz], ``t0`` [s], ``n_samples``, ``dtype``, ``channels``, ``datasets``).
+    frfs : tuple of FRFData
+        FRF sets (function type 4, with coherence from type 6), one per frequency axis.
+    modes : ModalResult or None
+        Mode shapes of datasets 55.
+    geometry : dict
+        Node coordinates from datasets 15/2411.
+    info : dict
+        Header (151) and units (164) records.
+    """
+
+    path: Path
+    datasets: tuple[UFFDataset, ...]
+    channels: tuple[ChannelInfo, ...]
+    groups: tuple[_TimeGroup, ...]
+    frfs: tuple[FRFData, ...]
+    modes: ModalResult | None
+    geometry: dict
+    info: dict
+
+    def iter_group(self, group: Any, *, chunk: int = 1 << 16) -> Iterator[np.ndarray]:
+        """Stream the samples of a time group: ``(n, channels)`` arrays of ``chunk`` rows."""
+        streams = [UFFValues(self.path, ds) for ds in group.datasets]
+        done = 0
+        while done < group.n_samples:
+            n = min(chunk, group.n_samples - done)
+            cols = [s.read(n)[:, 0] for s in streams]
+            block = np.stack(cols, axis=1)
+            if not np.isfinite(block.sum()) and not np.all(np.isfinite(block)):
+                r, c = np.argwhere(~np.isfinite(block))[0]
+                raise UFFError(
+                    f"{self.path}: dataset #{group.datasets[c].index + 1} (channel "
+                    f"{group.channels[c]!r}) has a NaN or inf sample at {done + int(r)}"
+                )
+            yield block
+            done += n
+
+
+def read_uff(path: str | os.PathLike[str]) -> UFFFile:
+    """Scan and interpret a UFF file: channel map, time groups, FRF sets, modes, geometry.
+
+    The time data stay in the file and are streamed by :meth:`UFFFile.iter_group`; FRFs, modes
+    and geometry are small and read here.
+
+    Raises
+    ------
+    UFFError
+        Truncated or corrupt file, duplicate channel names, time data with an uneven (not
+        uniform) abscissa, an incomplete FRF matrix, NaN values.
+    UnitError
+        A unit label outside the vocabulary, or no unit at all.
+    """
+    p = Path(path)
+    datasets = scan_uff(p)
+    info: dict[str, Any] = {}
+    geometry: dict[str, tuple[float, float, float]] = {}
+    units_code = 1
+    for ds in datasets:
+        if ds.type == 151:
+            info["uff151"] = {k: str(v) for k, v in ds.header.items() if k != "type"}
+        elif ds.type == 164:
+            info["uff164"] = {k: (v if isinstance(v, (int, float)) else str(v))
+                              for k, v in ds.header.items() if k != "type"}
+            units_code = int(ds.header.get("units_code", 1))
+        elif ds.type in (15, 2411):
+            h = ds.header
+            for node, x, y, z in zip(h["node_nums"], h["x"], h["y"], h["z"], strict=True):
+                geometry[str(int(node))] = (float(x), float(y), float(z))
+    time58 = [ds for ds in datasets if ds.type == 58 and int(ds.header["func_type"]) == 1]
+    freq58 = [ds for ds in datasets if ds.type == 58 and int(ds.header["func_type"]) != 1]
+    channels, groups = _time_groups(p, time58, units_code)
+    frfs = _frf_sets(p, freq58, units_code)
+    modes = _modes(p, [ds for ds in datasets if ds.type == 55])
+    return UFFFile(path=p, datasets=datasets, channels=tuple(channels), groups=tuple(groups),
+                   frfs=tuple(frfs), modes=modes, geometry=geometry, info=info)
+
+
+def _time_groups(p: Path, time58: Sequence[UFFDataset], units_code: int):
+    channels: list[ChannelInfo] = []
+    keyed: dict[tuple, list[tuple[UFFDataset, ChannelInfo]]] = {}
+    for ds in time58:
+        h = ds.header
+        where = f"{p}: dataset #{ds.index + 1}"
+        cplx, even, _, ftype = _layout(h)
+        if cplx:
+            raise UFFError(f"{where}: complex time histories are not supported")
+        if not even:
+            raise UFFError(
+                f"{where}: non-uniform time axis (uneven abscissa); a recording needs uniformly "
+                "sampled time data"
+            )
+        unit, quantity = _unit(h, "ordinate", where, units_code)
+        name = _label(h.get("id1")) or _dof(h["rsp_node"], h["rsp_dir"])
+        force = int(h.get("ordinate_spec_data_type", 0) or 0) in (9, 13)
+        role = "reference" if force else "response"
+        ch = ChannelInfo(
+            name=name, unit=unit, quantity=quantity, role=role, location=str(int(h["rsp_node"])),
+            direction=DIRECTIONS.get(int(h["rsp_dir"]), ""), attributes=_attributes(h),
+        )
+        fs = snap_increment(float(h["abscissa_inc"]), rate=True)
+        key = (float(h["abscissa_min"]), fs, int(h["num_pts"]), ftype)
+        keyed.setdefault(key, []).append((ds, ch))
+        channels.append(ch)
+    names = [c.name for c in channels]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UFFError(f"{p}: duplicate channel names {dup} (two time histories with the same "
+                       "ID line 1 or the same node and direction)")
+    groups = []
+    for i, ((t0, fs, n, ftype), items) in enumerate(keyed.items()):
+        groups.append(_TimeGroup(
+            name=f"uff{i + 1}", fs=fs, t0=t0, n_samples=n,
+            dtype="float32" if ftype == "f4" else "float64",
+            datasets=tuple(ds for ds, _ in items), channels=tuple(c.name for _, c in items),
+        ))
+    return channels, groups
+
+
+def _frequency_axis(p: Path, ds: UFFDataset, values: np.ndarray | None) -> np.ndarray:
+    h = ds.header
+    n = int(h["num_pts"])
+    if int(h["abscissa_spacing"]) == 1:
+        df = snap_increment(float(h["abscissa_inc"]))
+        return float(h["abscissa_min"]) + np.arange(n) * df
+    return np.asarray(values[:, 0], dtype=np.float64)
+
+
+def _frf_sets(p: Path, freq58: Sequence[UFFDataset], units_code: int) -> list[FRFData]:
+    sets: dict[tuple, dict[str, Any]] = {}
+    for ds in freq58:
+        h = ds.header
+        kind = _FUNC_KINDS.get(int(h["func_type"]))
+        where = f"{p}: dataset #{ds.index + 1}"
+        if kind is None:
+            continue  # spectra and others stay in the attached original
+        vals = UFFValues(p, ds)
+        data = vals.read(vals.n_points).astype(np.float64)
+        if not np.all(np.isfinite(data)):
+            raise UFFError(f"{where}: NaN or inf values")
+        f = _frequency_axis(p, ds, data)
+        y = data[:, -2] + 1j * data[:, -1] if vals.complex else data[:, -1].astype(complex)
+        key = (round(float(f[0]), 9), round(float(f[-1]), 9), f.size)
+        s = sets.setdefault(key, {"f": f, "frf": {}, "coh": {}, "units": {}, "headers": {},
+                                  "odt": int(h["ord_data_type"]), "even": vals.even})
+        out, ref = _dof(h["rsp_node"], h["rsp_dir"]), _dof(h["ref_node"], h["ref_dir"])
+        if kind == "frf":
+            num, _ = _unit(h, "ordinate", where, units_code)
+            den, _ = _unit(h, "orddenom", where, units_code)
+            s["units"][out], s["units"][ref] = num, den
+            s["frf"][(out, ref)] = y
+            s["headers"][f"{out}|{ref}"] = _attributes(h)
+        else:
+            s["coh"][out] = y.real
+            s["headers"][f"{out}|coherence"] = _attributes(h)
+    result = []
+    for s in sets.values():
+        if not s["frf"]:
+            continue
+        outs = list(dict.fromkeys(o for o, _ in s["frf"]))
+        refs = list(dict.fromkeys(r for _, r in s["frf"]))
+        H = np.zeros((s["f"].size, len(outs), len(refs)), dtype=complex)
+        for i, o in enumerate(outs):
+            for j, r in enumerate(refs):
+                if (o, r) not in s["frf"]:
+                    raise UFFError(f"{p}: incomplete FRF matrix: no FRF of response {o} for "
+                                   f"reference {r}")
+                H[:, i, j] = s["frf"][(o, r)]
+        coh = None
+        if all(o in s["coh"] for o in outs):
+            coh = np.stack([s["coh"][o] for o in outs], axis=1)
+        result.append(FRFData(
+            f=s["f"], H=H, coherence=coh, outputs=outs, inputs=refs, output_dofs=outs,
+            input_dofs=refs, output_units=[s["units"][o] for o in outs],
+            input_units=[s["units"][r] for r in refs], estimator="imported", window="unknown",
+            source=p.name,
+            extra={"uff": {"ord_data_type": s["odt"], "even": s["even"], "headers": s["headers"]}},
+        ))
+    return result
+
+
+def _modes(p: Path, sets55: Sequence[UFFDataset]) -> ModalResult | None:
+    if not sets55:
+        return None
+    lam, shapes, labels = [], [], None
+    for ds in sets55:
+        h = ds.header
+        where = f"{p}: dataset #{ds.index + 1} (55)"
+        at = int(h.get("analysis_type", 0))
+        if at == 2:
+            w = 2 * np.pi * float(h["freq"])
+            z = float(h.get("modal_damp_vis", 0.0))
+            lam.append(complex(-z * w, w * np.sqrt(max(1 - z * z, 0.0))))
+        elif at in (3, 7):
+            lam.append(complex(h["eig"]))
+        else:
+            raise UFFError(f"{where}: analysis type {at} is not a mode (2, 3 or 7)")
+        ndpn = int(h["n_data_per_node"])
+        comps = [np.asarray(h[f"r{k + 1}"]) for k in range(ndpn)]
+        dirs = ["+X", "+Y", "+Z", "+RX", "+RY", "+RZ"][:ndpn]
+        these = [f"{int(n)}{d}" for n in h["node_nums"] for d in dirs]
+        if labels is None:
+            labels = these
+        elif these != labels:
+            raise UFFError(f"{where}: mode shapes at different DOFs than the first mode")
+        shapes.append(np.stack(comps, axis=1).ravel())
+    phi = np.array(shapes, dtype=complex).T
+    return ModalResult(lam=np.array(lam), phi=phi, dof_labels=labels, method="uff55",
+                       source=p.name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing dataset 58
+# ---------------------------------------------------------------------------------------------
+def _header_lines(h: Mapping[str, Any], n_points: int, odt: int, even: bool,
+                  x0: float, dx: float) -> str:
+    """Records 1-11 of a dataset 58 (the field formats of pyuff's writer)."""
+    g = h.get
+    lines = [f"{str(g('id' + str(i), 'NONE'))[:80]:<80}" for i in range(1, 6)]
+    # record 6: Format(2(I5,I10),2(1X,10A1,I10,I4)); record 7: Format(3I10,3E13.5)
+    rsp, ref = str(g("rsp_ent_name", "NONE"))[:10], str(g("ref_ent_name", "NONE"))[:10]
+    lines.append(
+        f"{int(g('func_type')):5d}{int(g('func_id', 0)):10d}{int(g('ver_num', 0)):5d}"
+        f"{int(g('load_case_id', 0)):10d} {rsp:>10}{int(g('rsp_node', 0)):10d}"
+        f"{int(g('rsp_dir', 0)):4d} {ref:>10}{int(g('ref_node', 0)):10d}{int(g('ref_dir', 0)):4d}"
+    )
+    lines.append(
+        f"{odt:10d}{n_points:10d}{1 if even else 0:10d}{x0 if even else 0.0:13.5E}"
+        f"{dx if even else 0.0:13.5E}{float(g('z_axis_value', 0.0)):13.5E}"
+    )
+    # records 8-11: Format(I10,3I5,2(1X,20A1))
+    for axis in ("abscissa", "ordinate", "orddenom", "z_axis"):
+        lab = str(g(f"{axis}_axis_lab", "NONE"))[:20]
+        units = str(g(f"{axis}_axis_units_lab", "NONE"))[:20]
+        lines.append(
+            f"{int(g(f'{axis}_spec_data_type', 0)):10d}{int(g(f'{axis}_len_unit_exp', 0)):5d}"
+            f"{int(g(f'{axis}_force_unit_exp', 0)):5d}{int(g(f'{axis}_temp_unit_exp', 0)):5d}"
+            f" {lab:<20} {units:<20}"
+        )
+    return "".join(line + "\n" for line in lines)
+
+
+def _ascii_formats(odt: int, even: bool) -> list[str]:
+    if odt in (2, 5):
+        return ["%13.5E"] * 6
+    if even:
+        return ["%20.12E"] * 4
+    return ["%13.5E", "%20.12E", "%13.5E", "%20.12E"] if odt == 4 else ["%13.5E", "%20.12E",
+                                                                         "%20.12E"]
+
+
+def write_uff58(
+    fh: IO[bytes],
+    header: Mapping[str, Any],
+    chunks: Iterator[np.ndarray],
+    *,
+    n_points: int,
+    binary: bool,
+    double: bool,
+    complex_data: bool = False,
+    x0: float = 0.0,
+    dx: float = 0.0,
+    even: bool = True,
+) -> None:
+    """Write one dataset 58 (or 58b) to a binary stream, its data streamed from ``chunks``.
+
+    Parameters
+    ----------
+    fh : binary file object
+    header : mapping
+        Fields of records 1-11 (pyuff's names: ``func_type``, ``rsp_node``, ``id1``, ...).
+    chunks : iterator of (n, values_per_point) ndarray
+        The values: ``y``; ``x, y``; ``re, im``; or ``x, re, im`` per point.
+    n_points : int, keyword-only
+    binary : bool, keyword-only
+        58b (little-endian IEEE 754) instead of ASCII.
+    double : bool, keyword-only
+        Ordinate type 4/6 (float64) instead of 2/5 (float32, kept bit for bit).
+    complex_data, x0, dx, even : keyword-only
+        Complex ordinate; abscissa start and increment of an even abscissa.
+
+    Notes
+    -----
+    ASCII doubles are written as E20.12 (13 significant digits), singles as E13.5: values read
+    from ASCII files of these formats (or pyuff's E20.11) come back bit for bit; only the
+    binary form keeps arbitrary floats exactly.
+    """
+    odt = (6 if complex_data else 4) if double else (5 if complex_data else 2)
+    vpp = (2 if complex_data else 1) + (0 if even else 1)
+    ftype = np.dtype("<f8" if double else "<f4")
+    fh.write(b"    -1\n")
+    if binary:
+        n_bytes = n_points * vpp * ftype.itemsize
+        fh.write(b"    58b     1     2          11%12i     0     0           0           0\n"
+                 % n_bytes)
+    else:
+        fh.write(b"    58" + b" " * 74 + b"\n")
+    fh.write(_header_lines(header, n_points, odt, even, x0, dx).encode())
+    formats = _ascii_formats(odt, even)
+    per_line = len(formats)
+    line_fmt = "".join(formats) + "\n"
+    carry = np.zeros(0)
+    written = 0
+    for block in chunks:
+        block = np.asarray(block)
+        written += block.shape[0]
+        flat = block.astype(ftype, copy=False).ravel()
+        if binary:
+            fh.write(memoryview(np.ascontiguousarray(flat)).cast("B"))
+            continue
+        # ASCII: the text of a float32 value is that of the value itself (no float64 digits)
+        flat = np.concatenate([carry, flat.astype(np.float64)])
+        n_full = (flat.size // per_line) * per_line
+        if n_full:
+            fh.write(((line_fmt * (n_full // per_line)) % tuple(flat[:n_full].tolist())).encode())
+        carry = flat[n_full:]
+    if written != n_points:
+        raise ValueError(f"dataset 58: {n_points} points announced, {written} written")
+    if not binary and carry.size:
+        fh.write(("".join(formats[:carry.size]) % tuple(carry.tolist()) + "\n").encode())
+    fh.write(b"    -1\n")
+
+
+def _uff_header(ch: ChannelInfo, *, func_type: int, abscissa: tuple[int, str, str]) -> dict:
+    """Header fields of a channel: its stored UFF fields, else derived from the channel map."""
+    a = ch.attributes
+    h: dict[str, Any] = {k[len("uff."):]: v for k, v in a.items() if k.startswith("uff.")}
+    h["func_type"] = func_type
+    if "id1" not in h:
+        h["id1"] = ch.name
+    if "rsp_node" not in h:
+        h["rsp_node"] = int(ch.location) if ch.location.isdigit() else 0
+        h["rsp_dir"] = _DIRECTION_CODES.get(ch.direction, 0)
+    h.setdefault("ordinate_spec_data_type", _SPEC_CODES.get(ch.quantity, 0))
+    h.setdefault("ordinate_axis_lab", ch.quantity or "NONE")
+    h.setdefault("ordinate_axis_units_lab", ch.unit)
+    spec, lab, unit = abscissa
+    h.setdefault("abscissa_spec_data_type", spec)
+    h.setdefault("abscissa_axis_lab", lab)
+    h.setdefault("abscissa_axis_units_lab", unit)
+    return h
+
+
+def _dof_fields(dof: str) -> tuple[int, int]:
+    m = re.match(r"^(\d+)([+-]R?[XYZ])?$", dof)
+    if not m:
+        return 0, 0
+    return int(m.group(1)), _DIRECTION_CODES.get(m.group(2) or "", 0)
+
+
+def export_uff(
+    recording: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    binary: bool = True,
+    groups: Sequence[str] | None = None,
+    frfs: Sequence[str] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Path:
+    """Export the time groups and FRF sets of a recording as UFF datasets 58 (atomically).
+
+    Time histories keep their stored precision (float32 -> ordinate type 2, float64 -> 4) and,
+    for channels that came from a UFF file, their original header fields, so that
+    UFF 58 -> recording -> UFF 58 reproduces the data bit for bit. FRFs are complex doubles (or
+    singles when imported as such) with an even abscissa when their axis is uniform.
+
+    Parameters
+    ----------
+    recording : path-like
+    output : path-like
+        The ``.uff`` file.
+    binary : bool, keyword-only
+        58b (default; exact for any float) or ASCII 58.
+    groups, frfs : sequence of str, optional, keyword-only
+        Which time groups and FRF sets (default: all).
+    progress : callable, optional, keyword-only
+        Called with the number of samples written per step (for a progress bar).
+    """
+    with Recording(recording) as rec, atomic_output(output, "wb") as fh:
+        for gname in rec.groups if groups is None else groups:
+            g = rec.group(gname)
+            for ch_name in g.channels:
+                ch = rec.setup.channel(ch_name)
+                header = _uff_header(ch, func_type=1, abscissa=(17, "Time", "s"))
+
+                def chunks(name: str = ch_name, group: str = gname) -> Iterator[np.ndarray]:
+                    for piece in rec.iter_time(group, channels=[name]):
+                        if progress is not None:
+                            progress(piece.data.shape[0])
+                        yield piece.data
+                write_uff58(fh, header, chunks(), n_points=g.n_samples, binary=binary,
+                            double=g.dtype == "float64", x0=g.t0, dx=1.0 / g.fs)
+        for fname in rec.frf_names if frfs is None else frfs:
+            _export_frf(fh, rec.read_frf(fname), binary)
+    return Path(output)
+
+
+def _export_frf(fh: IO[bytes], frf: FRFData, binary: bool) -> None:
+    uff = frf.extra.get("uff", {})
+    odt = int(uff.get("ord_data_type", 6))
+    double = odt in (4, 6)
+    headers = uff.get("headers", {})
+    df = np.diff(frf.f)
+    even = bool(uff.get("even", np.allclose(df, df[0], rtol=1e-9, atol=0)))
+    n = frf.f.size
+    for o, out in enumerate(frf.output_dofs):
+        for i, ref in enumerate(frf.input_dofs):
+            h = {k[len("uff."):]: v for k, v in headers.get(f"{out}|{ref}", {}).items()}
+            if not h:
+                rn, rd = _dof_fields(out)
+                fn, fd = _dof_fields(ref)
+                h = {"id1": f"{frf.outputs[o]}/{frf.inputs[i]}", "rsp_node": rn, "rsp_dir": rd,
+                     "ref_node": fn, "ref_dir": fd, "ordinate_axis_units_lab":
+                     frf.output_units[o] or "NONE", "orddenom_axis_units_lab":
+                     frf.input_units[i] or "NONE", "abscissa_spec_data_type": 18,
+                     "abscissa_axis_lab": "Frequency", "abscissa_axis_units_lab": "Hz"}
+            h["func_type"] = 4
+            y = frf.H[:, o, i]
+            cols = [y.real, y.imag] if odt in (5, 6) else [y.real]
+            if not even:
+                cols.insert(0, frf.f)
+            write_uff58(fh, h, iter([np.stack(cols, axis=1)]), n_points=n, binary=binary,
+                        double=double, complex_data=odt in (5, 6), x0=float(frf.f[0]),
+                        dx=float(df[0]) if even else 0.0, even=even)
+        if frf.coherence is not None:
+            h = {k[len("uff."):]: v for k, v in headers.get(f"{out}|coherence", {}).items()}
+            if not h:
+                rn, rd = _dof_fields(out)
+                h = {"id1": f"coherence {frf.outputs[o]}", "rsp_node": rn, "rsp_dir": rd,
+                     "abscissa_spec_data_type": 18, "abscissa_axis_lab": "Frequency",
+                     "abscissa_axis_units_lab": "Hz", "ordinate_axis_units_lab": "-"}
+            h["func_type"] = 6
+            cols = [frf.coherence[:, o]]
+            if not even:
+                cols.insert(0, frf.f)
+            write_uff58(fh, h, iter([np.stack(cols, axis=1)]), n_points=n, binary=binary,
+                        double=double, x0=float(frf.f[0]), dx=float(df[0]) if even else 0.0,
+                        even=even)
