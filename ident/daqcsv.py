@@ -170,8 +170,11 @@ def read_csv_header(
         info = ChannelInfo(name=name, unit=unit)
         role = "reference" if info.quantity == "force" else "response"
         channels.append(ChannelInfo(name=name, unit=unit, role=role))
-    probe = pd.read_csv(p, skiprows=row, header=0, nrows=probe_rows, usecols=[0],
-                        delimiter=delimiter, dtype=np.float64, engine="c")
+    try:
+        probe = pd.read_csv(p, skiprows=row, header=0, nrows=probe_rows, usecols=[0],
+                            delimiter=delimiter, dtype=np.float64, engine="c")
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise CSVError(f"{where}: corrupt time column: {_short(exc)}") from None
     t = probe.iloc[:, 0].to_numpy() * scale
     if t.size < 2 or not np.all(np.isfinite(t)):
         raise CSVError(f"{where}: need at least two samples with finite times")
@@ -186,7 +189,12 @@ def read_csv_header(
         fs = _meta_rate(meta)
         source = "comment"
     if fs is None:
-        est = (t.size - 1) / (t[-1] - t[0])
+        # the slope over the rows before the first gap or jump (an interval off the median by
+        # more than half), so that a missing sample is reported where it is, not as a bad rate
+        d = np.diff(t)
+        jump = np.flatnonzero(np.abs(d - np.median(d)) > 0.5 * np.median(d))
+        clean = t[: jump[0] + 1] if jump.size and jump[0] >= 1 else t
+        est = (clean.size - 1) / (clean[-1] - clean[0])
         # the slope of the time column is known to about one time-resolution step over its span
         fs = float(round(est)) if abs(est - round(est)) <= 1e-4 * est else float(est)
         source = "estimated"
@@ -218,12 +226,24 @@ def iter_csv(
     ends_with_newline = _ends_with_newline(p)
     n_cols = len(layout.channels) + 1
     first_line = layout.header_row + 2  # 1-based line number of the first sample
-    k0 = 0
     try:
-        reader = pd.read_csv(
+        with pd.read_csv(
             p, skiprows=layout.header_row, header=0, chunksize=chunk_rows,
             delimiter=layout.delimiter, dtype=np.float64, engine="c", na_filter=True,
-        )
+        ) as reader:
+            yield from _checked_chunks(reader, layout, first_line, n_cols, ends_with_newline,
+                                       dtype)
+    except (ValueError, pd.errors.ParserError) as exc:
+        if isinstance(exc, CSVError):
+            raise
+        raise CSVError(f"{p}: corrupt CSV: {_short(exc)}") from None
+
+
+def _checked_chunks(reader, layout: CSVFile, first_line: int, n_cols: int,
+                    ends_with_newline: bool, dtype: Any) -> Iterator[np.ndarray]:
+    p = layout.path
+    k0 = 0
+    try:
         for frame in reader:
             if frame.shape[1] != n_cols:
                 raise CSVError(

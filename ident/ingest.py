@@ -67,10 +67,9 @@ def load_channel_map(path: str | os.PathLike[str]) -> tuple[ChannelInfo, ...]:
                 records = records["channels"]
         else:
             frame = pd.read_csv(p, dtype=str, keep_default_na=False)
-            records = frame.to_dict(orient="records")
-            for r in records:
-                if r.get("sensitivity", "") == "":
-                    r.pop("sensitivity", None)
+            # an empty cell leaves the field at its default
+            records = [{k: v for k, v in r.items() if v.strip() != ""}
+                       for r in frame.to_dict(orient="records")]
     except (json.JSONDecodeError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise ValueError(f"channel map {p} is not readable: {exc}") from exc
     if not isinstance(records, list):

@@ -166,20 +166,7 @@ def scan_uff(path: str | os.PathLike[str]) -> tuple[UFFDataset, ...]:
                     raise UFFError(f"{where}: corrupt header ({exc})") from None
                 data_start = fh.tell()
                 if binary:
-                    n_bytes = int(hdr["n_bytes"])
-                    if data_start + n_bytes > size:
-                        raise UFFError(
-                            f"{where}: file truncated: {n_bytes} bytes of binary data announced, "
-                            f"{size - data_start} left"
-                        )
-                    fh.seek(data_start + n_bytes)
-                    data_end = fh.tell()
-                    tail = fh.readline()
-                    if tail in (b"\n", b"\r\n"):
-                        tail = fh.readline()
-                    if not _is_delimiter(tail):
-                        raise UFFError(f"{where}: no closing '    -1' after the binary data "
-                                       "(corrupt byte count or truncated file)")
+                    data_end = _binary_end(fh, hdr, data_start, size, where)
                 else:
                     while True:
                         data_end = fh.tell()
@@ -209,6 +196,36 @@ def scan_uff(path: str | os.PathLike[str]) -> tuple[UFFDataset, ...]:
     if not out:
         raise UFFError(f"{p}: no UFF datasets found")
     return tuple(out)
+
+
+def _binary_end(fh: IO[bytes], hdr: Mapping[str, Any], start: int, size: int, where: str) -> int:
+    """End of the binary data of a 58b dataset, checked by the closing delimiter after it.
+
+    The byte count of the ID line is not always right: pyuff's writer, like some commercial
+    ones, gives ``num_pts`` times the value size even when each point holds 2 or 3 values
+    (complex or uneven data). The size implied by the header's data layout is tried as well.
+    """
+    try:
+        _, _, vpp, ftype = _layout(hdr)
+        implied = int(hdr["num_pts"]) * vpp * np.dtype(ftype).itemsize
+    except (UFFError, KeyError, ValueError):
+        implied = None
+    stated = int(hdr["n_bytes"])
+    candidates = [n for n in dict.fromkeys((stated, implied)) if n is not None]
+    if all(start + n > size for n in candidates):
+        raise UFFError(f"{where}: file truncated: {max(candidates)} bytes of binary data "
+                       f"announced, {size - start} left")
+    for n in candidates:
+        if start + n > size:
+            continue
+        fh.seek(start + n)
+        tail = fh.readline()
+        if tail in (b"\n", b"\r\n"):
+            tail = fh.readline()
+        if _is_delimiter(tail):
+            return start + n
+    raise UFFError(f"{where}: no closing '    -1' after the binary data (corrupt byte count or "
+                   "truncated file)")
 
 
 # ---------------------------------------------------------------------------------------------
