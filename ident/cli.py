@@ -192,6 +192,7 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ascii", action="store_true", help="ASCII dataset 58 instead of 58b")
     p.add_argument("--group", nargs="+", help="time groups (default: all)")
     p.add_argument("--frf", nargs="+", help="FRF sets (default: all)")
+    p.add_argument("--only", choices=("time", "frf"), help="export only time data or only FRFs")
     p.set_defaults(func=_cmd_export_uff)
 
     p = subparsers.add_parser("repair", help="recover a recording cut off mid-write",
@@ -391,11 +392,12 @@ def _cmd_export_uff(args: argparse.Namespace) -> int:
     from .uff import export_uff
 
     with Recording(args.recording) as rec:
-        groups = args.group or list(rec.groups)
+        groups = [] if args.only == "frf" else (args.group or list(rec.groups))
+        frfs = [] if args.only == "time" else (args.frf or list(rec.frf_names))
         total = sum(rec.group(g).n_samples * len(rec.group(g).channels) for g in groups)
     with _progress(total, "export") as bar:
         export_uff(args.recording, args.output, binary=not args.ascii, groups=groups,
-                   frfs=args.frf, progress=bar.update)
+                   frfs=frfs, progress=bar.update)
     print(f"wrote {args.output}")
     return 0
 
