@@ -1,4 +1,5 @@
-"""The recording commands of ``piezo``: simulate-test, info, frf, modes, export-uff, ingest, repair."""
+"""The recording commands of ``piezo``: simulate-test, info, frf, modes, export-uff, ingest,
+repair."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def workflow(tmp_path_factory, tables):
 
 
 def test_modes_csv_has_one_row_per_mode_sorted(workflow, data_dir):
-    d, rec = workflow
+    d, _ = workflow
     table = pd.read_csv(d / "modes.csv")
     for col in ("f [Hz]", "omega [rad/s]", "zeta [-]"):
         assert col in table.columns
