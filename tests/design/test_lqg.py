@@ -1,0 +1,242 @@
+"""LQG compensators: Riccati closed forms and residuals, the full-state (LQR) limit, separation,
+the discrete filter (filterpy) against scipy's discrete Riccati solution, the sampled-data limit,
+and the paper's model against the static G(a)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from design.lqg import (
+    Compensator,
+    _scale,
+    closed_loop,
+    compensator_response,
+    continuous_riccati,
+    discrete_noise,
+    lqg,
+    lqg_damping_table,
+    lqg_discrete,
+    pair_modes,
+    run_kalman_filter,
+    zoh,
+)
+from design.output_feedback import output_feedback_cost
+from design.paper import load_paper_example
+
+EX = load_paper_example()
+A, B, C = EX.A, EX.B, EX.C
+QA, R = EX.Q["a"], EX.R
+GA = EX.table4["a"]
+# process noise on the rates (forces on the structure), a low sensor noise (V^2 s)
+W_RATES = np.diag([0.0] * 5 + [1.0] * 5)
+V_LOW = 1e-6 * np.eye(2)
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+# ------------------------------------------------------------------------------ Riccati
+def test_lqr_double_integrator_closed_form():
+    # x'' = u, Q = I, R = 1: P = [[sqrt3, 1], [1, sqrt3]], K = [1, sqrt3] (Anderson & Moore ex.)
+    Ai = np.array([[0.0, 1.0], [0.0, 0.0]])
+    Bi = np.array([[0.0], [1.0]])
+    sol = continuous_riccati(Ai, Bi, np.eye(2), np.eye(1))
+    s3 = np.sqrt(3.0)
+    # 1e-12: a 2 x 2 Riccati equation is solved to machine precision times a small factor
+    assert np.allclose(sol.P, [[s3, 1.0], [1.0, s3]], rtol=0, atol=1e-12)
+    assert np.allclose(sol.K, [[1.0, s3]], rtol=0, atol=1e-12)
+    assert sol.residual < 1e-14
+
+
+def test_paper_riccati_residuals_and_lower_bound():
+    d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    # solved in balanced coordinates: residuals near round-off of entries up to 1e8
+    assert d.regulator.residual < 1e-11
+    assert d.estimator.residual < 1e-9
+    assert np.allclose(d.P, d.P.T, rtol=1e-12) and np.min(np.linalg.eigvalsh(d.P)) > -1e-12 * \
+        np.max(np.abs(d.P))
+    # state feedback is a superset of output feedback: tr(P X0) <= J(G) for every stabilizing G
+    assert d.J_state_feedback <= output_feedback_cost(A, B, C, QA, R, EX.X0, GA)
+
+
+def test_separation_principle():
+    d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    lam = np.sort_complex(np.linalg.eigvals(d.closed_loop.A))
+    parts = np.sort_complex(np.concatenate([
+        np.linalg.eigvals(A - B @ d.K), np.linalg.eigvals(A - d.L @ C)]))
+    # eigenvalues up to 6e5 rad/s from a 20 x 20 matrix with entries to 1e8: 1e-8 relative
+    assert np.max(np.abs(lam - parts) / np.abs(parts)) < 1e-8
+    assert d.closed_loop.is_stable()
+
+
+# ------------------------------------------------------------------------------ LQR limit
+def test_noise_free_full_state_measurement_gives_the_lqr_gain():
+    """C = full state (scaled by the balancing D^-1), V = eps I -> the compensator's transfer
+    -K (jw - A + BK + LC)^-1 L tends to -K_lqr at every frequency, the error falling like
+    sqrt(eps) (the Kalman gain grows like eps^-1/2)."""
+    reg = continuous_riccati(A, B, QA, R)
+    d = _scale(A)
+    Cf = np.diag(1.0 / d)
+    errors = []
+    for eps in (1e-10, 1e-12, 1e-14):
+        comp = lqg(A, B, Cf, QA, R, W=np.diag(d**2), V=eps * np.eye(10)).compensator
+        err = 0.0
+        for w in (0.0, 376.0, 2330.0, 6536.0, 12919.0, 20753.0):  # DC and the five modes
+            H = comp.C @ np.linalg.solve(1j * w * np.eye(10) - comp.A, comp.B) + comp.D
+            err = max(err, _rel(H @ Cf, -reg.K))
+        errors.append(err)
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    # a factor 100 in eps gives a factor 10 in the error (sqrt); 5-20 allows the constant to vary
+    assert np.all((ratios > 5) & (ratios < 20)), errors
+    assert errors[-1] < 5e-3, errors
+
+
+def test_full_state_limit_on_a_well_scaled_system():
+    rng = np.random.default_rng(4)
+    n = 6
+    Am = scipy.linalg.block_diag(*[[[0, 1], [-w * w, -0.02 * w]] for w in (1.0, 2.5, 4.0)])
+    Bm = rng.standard_normal((n, 2))
+    reg = continuous_riccati(Am, Bm, np.eye(n), np.eye(2))
+    comp = lqg(Am, Bm, np.eye(n), np.eye(n), np.eye(2), W=np.eye(n), V=1e-12 * np.eye(n))
+    H0 = comp.compensator.C @ np.linalg.solve(-comp.compensator.A, comp.compensator.B)
+    # L ~ 1e6 against |A| ~ 16: the error is about |A| / |L| ~ 1e-5
+    assert _rel(H0, -reg.K) < 1e-4
+
+
+# ------------------------------------------------------------------------------ paper model
+def test_lqg_alone_leaves_mode_5_less_damped_than_G_a():
+    """Measured fact, kept as a test: the LQR of Q(a), R = I damps modes 1-4 far more than
+    the static G(a), but mode 5 less (about 0.106 against 0.510): Q(a) hardly weights it."""
+    d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    static = pair_modes(A, A - B @ GA @ C).zeta
+    reg = d.regulator.zeta
+    assert np.all(reg[:4] > static[:4])
+    assert reg[4] < static[4]
+    assert static[4] == pytest.approx(0.5096, abs=1e-4)  # Table 6, G(a), mode 5
+
+
+def test_lqg_with_damping_floor_damps_every_mode_at_least_as_G_a():
+    static = pair_modes(A, A - B @ GA @ C).zeta
+    d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW, zeta_min=static, zeta_min_estimator=static)
+    # every mode of the closed loop is a regulator or an estimator mode (separation)
+    assert np.all(d.regulator.zeta >= static - 1e-9)
+    assert np.all(d.estimator.zeta >= static - 1e-9)
+    lam = np.linalg.eigvals(d.closed_loop.A)
+    assert np.min(-lam.real / np.abs(lam)) >= np.min(static) - 1e-9
+    # only mode 5 needed the floor, and the weight added is reported
+    assert d.regulator.floor_weights[4] > 0 and np.all(d.regulator.floor_weights[:4] == 0)
+    # the added weight is |psi_5^T x|^2: it vanishes on the eigenvectors of modes 1-4
+    lam, V = np.linalg.eig(A)
+    added = d.Q - QA
+    for i in np.flatnonzero(np.abs(lam) < 0.9 * np.max(np.abs(lam))):
+        assert np.linalg.norm(added @ V[:, i]) < 1e-9 * np.linalg.norm(added) * \
+            np.linalg.norm(V[:, i])
+    table = lqg_damping_table(A, B, C, {"G(a)": GA, "LQG": d})
+    assert list(dict.fromkeys(table.columns.get_level_values(0))) == [
+        "no control", "G(a)", "LQG regulator", "LQG estimator"]
+    assert np.allclose(table[("G(a)", "zeta [-]")], static)
+    # Table 6 "with control, G(a)" to the printed digits
+    assert np.allclose(table[("G(a)", "zeta [-]")], [0.1098, 0.1607, 0.0402, 0.0208, 0.5096],
+                       atol=5e-5)
+
+
+# ------------------------------------------------------------------------------ discrete
+def test_discrete_noise_scalar_closed_form():
+    a, w, dt = 3.0, 2.0, 0.1
+    # int_0^dt e^{-2 a s} w ds = w (1 - e^{-2 a dt}) / (2 a)
+    Wd = discrete_noise(np.array([[-a]]), np.array([[w]]), dt)
+    assert Wd[0, 0] == pytest.approx(w * (1 - np.exp(-2 * a * dt)) / (2 * a), rel=1e-13)
+
+
+def test_zoh_matches_expm_definition():
+    dt = 5e-5
+    Ad, Bd = zoh(A, B, dt)
+    assert _rel(Ad, scipy.linalg.expm(A * dt)) < 1e-10
+    # Bd = A^-1 (Ad - I) B (A is invertible)
+    assert _rel(Bd, np.linalg.solve(A, (Ad - np.eye(10)) @ B)) < 1e-7
+
+
+def test_filterpy_steady_gain_equals_scipy_discrete_riccati():
+    d = lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=5e-5)
+    # start far from the steady state (the gain does not depend on the data); the slowest
+    # estimator pole (|z| = 0.99891 per sample, P converges as |z|^2k) needs 1.3e4 steps to 1e-12
+    run = run_kalman_filter(d.Ad, C, d.Wd, d.Vd, np.zeros((20000, 2)), P0=10 * d.Wd)
+    S = scipy.linalg.solve_discrete_are(d.Ad.T, C.T, d.Wd, d.Vd)
+    M = S @ C.T @ np.linalg.inv(C @ S @ C.T + d.Vd)
+    assert _rel(run.gain, M) < 1e-8
+    assert _rel(run.P_prior, S) < 1e-8
+    assert _rel(d.M, M) < 1e-8
+    assert max(d.residuals) < 1e-10
+
+
+def test_discrete_lqr_tends_to_continuous_lqr():
+    reg = continuous_riccati(A, B, QA, R)
+    errors = [_rel(lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=dt).K, reg.K)
+              for dt in (1e-5, 1e-6)]
+    # the sampled-data optimum differs from the continuous one by O(dt)
+    assert 5 < errors[0] / errors[1] < 20 and errors[1] < 0.02, errors
+
+
+def test_discrete_compensator_equals_the_filterpy_loop():
+    """The compensator matrices reproduce the controller run with filterpy on a simulated
+    plant: update with y_k, u_k = -K x_hat_k, predict."""
+    d = lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=5e-5)
+    x0 = np.concatenate([np.full(5, 1e-3), np.zeros(5)])
+    resp = compensator_response(A, B, C, d, x0, duration=0.01)
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=10, dim_z=2, dim_u=2)
+    kf.F, kf.B, kf.H, kf.Q, kf.R = d.Ad, d.Bd, C, d.Wd, d.Vd
+    kf.P = d.S.copy()
+    x = x0.copy()
+    u_ref = []
+    for _ in range(resp.t.size):
+        kf.update((C @ x)[:, None])
+        u = -d.K @ kf.x[:, 0]
+        u_ref.append(u)
+        kf.predict(u=u[:, None])
+        x = d.Ad @ x + d.Bd @ u
+    assert _rel(resp.u, np.array(u_ref)) < 1e-9
+    assert resp.t[1] == pytest.approx(5e-5)
+
+
+def test_static_gain_as_compensator_matches_A_minus_BGC():
+    loop = closed_loop(A, B, C, GA)
+    assert np.allclose(loop.A, A - B @ GA @ C, rtol=1e-14, atol=0)
+    comp = Compensator.static(GA)
+    assert comp.n_states == 0 and np.array_equal(comp.D, -GA)
+
+
+# ------------------------------------------------------------------------------ pairing
+def test_pair_modes_identity_and_overdamped():
+    p = pair_modes(A, A)
+    assert np.allclose(p.zeta, p.zeta_ref) and np.allclose(p.omega, p.omega_ref)
+    # a mode made overdamped (two real eigenvalues) reports zeta = 1
+    Am = np.array([[0.0, 1.0, 0, 0], [-1.0, -0.02, 0, 0], [0, 0, 0, 1.0], [0, 0, -100.0, -0.2]])
+    Ac = Am.copy()
+    Ac[3, 3] = -30.0  # zeta = 1.5: real eigenvalues
+    p = pair_modes(Am, Ac)
+    assert p.zeta[1] == 1.0 and p.zeta[0] == pytest.approx(0.01)
+
+
+# ------------------------------------------------------------------------------ bad input
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"W": np.eye(3), "V": V_LOW}, "W must have shape"),
+        ({"W": W_RATES, "V": np.zeros((2, 2))}, "V must be positive definite"),
+        ({"W": W_RATES, "V": V_LOW, "zeta_min": [0.1, 0.2]}, "zeta_min must have shape"),
+        ({"W": W_RATES, "V": V_LOW, "zeta_min": [1.0] * 5}, "zeta_min must be below 1"),
+    ],
+)
+def test_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        lqg(A, B, C, QA, R, **kwargs)
+
+
+def test_bad_dt():
+    with pytest.raises(ValueError, match="dt must be a positive number"):
+        lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=0.0)
