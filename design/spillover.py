@@ -1,0 +1,440 @@
+"""Spillover: a controller designed on a reduced model, closed around a full model with more modes.
+
+The paper's model keeps five rotations (Guyan condensation, Eq. 40) and so five modes; the real
+beam has many more, and "the effects of spillover still need to be investigated" (Discussion). A
+gain (or compensator) designed on the reduced model reads the sensors and drives the actuators of
+the *full* structure, whose residual modes it never saw: their closed-loop damping can drop, and a
+mode can go unstable.
+
+:func:`full_beam_model` builds the full finite element model of the same beam description
+(``build_model(..., reduction="none")``) on a finer mesh (40 elements by default), with modal
+damping: the design model's ratios for the first modes and ``residual_zeta`` for the rest.
+:func:`spillover` maps the design model's sensors and actuators to the full model's by their labels
+(both come from the same description: ``pair1``, ``pair2``, ...), closes the loop and sorts every
+closed-loop mode into
+
+- ``designed``: the full model's lowest ``n_designed`` modes (those the design model has),
+- ``spillover``: the residual modes above them,
+- ``compensator``: modes of a dynamic compensator's own states.
+
+Modes are matched to the open-loop modes by their eigenvectors (:func:`design.lqg.pair_modes`).
+The full model is first brought to its undamped modal coordinates ``q = Phi eta``
+(``Phi^T M Phi = I``): with states ``(Omega eta, eta')`` the state matrix has entries of the order
+of the frequencies only, which keeps the eigenvalues of an 80-DOF beam, whose highest FE mode is
+near 1e8 rad/s, accurate (in ``(q, q')`` the matrix ``M^-1 K`` reaches 1e16 and the closed-loop
+eigenvalues of lightly damped modes are lost in round-off).
+
+Stability margins: the spectral abscissa, the least damping ratio, and the gain margins: the
+interval ``(k_low, k_high)`` of loop-gain factors ``k`` (controller output times ``k``) around
+``k = 1`` for which the closed loop stays stable, found by bisection on a logarithmic scale
+(``k_low = 0`` when every ``0 < k < 1`` is stable, ``inf`` when no instability is found up to
+``k_max``).
+
+References
+----------
+M. J. Balas, "Active control of flexible systems", J. Optimization Theory and Applications 25(3),
+1978 (control and observation spillover).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import scipy.linalg
+
+from ident.beam import build_fe, build_model
+from ident.description import BeamDescription, parse_description
+from ident.model import StructuralModel
+
+from .lqg import ClosedLoop, Compensator, _as_compensator, closed_loop
+
+__all__ = [
+    "ROLES",
+    "SpilloverResult",
+    "full_beam_model",
+    "mesh_for_elements",
+    "modal_state_space",
+    "spillover",
+    "spillover_table",
+    "with_modal_damping",
+]
+
+ROLES = ("designed", "spillover", "compensator")
+
+
+def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
+    """A ``mesh.max_element_length`` that gives exactly ``n_elements`` elements.
+
+    The mesh has nodes at the ends, segment joints and patch edges, and splits each interval
+    between them into equal elements no longer than the maximum length (docs/beam-description.md);
+    the element count is a step function of that length, and a length inside a step is returned.
+
+    Parameters
+    ----------
+    description : BeamDescription
+    n_elements : int
+
+    Returns
+    -------
+    float
+        Maximum element length, m.
+
+    Raises
+    ------
+    ValueError
+        ``n_elements`` is fewer than the intervals between required nodes, or no length gives
+        exactly that many (the message names the nearest counts).
+    """
+    if isinstance(n_elements, bool) or not isinstance(n_elements, int) or n_elements < 1:
+        raise ValueError(f"n_elements must be a positive integer, got {n_elements!r}")
+    raw = description.to_dict()
+    raw.pop("mesh", None)
+    base = build_fe(parse_description(raw, source=description.source))
+    intervals = np.diff(base.x)
+    if n_elements < intervals.size:
+        raise ValueError(
+            f"n_elements must be at least {intervals.size} (the intervals between the ends, "
+            f"segment joints and patch edges), got {n_elements}"
+        )
+
+    def count(h: float) -> int:  # as ident.beam._mesh_nodes counts
+        return int(sum(max(1, math.ceil(L / h * (1 - 1e-9))) for L in intervals))
+
+    breaks = np.unique(np.concatenate([intervals / k for k in range(1, n_elements + 1)]))[::-1]
+    found = []
+    for hi, lo in itertools.pairwise(breaks):
+        h = 0.5 * (hi + lo)
+        c = count(h)
+        found.append(c)
+        if c == n_elements:
+            return float(h)
+        if c > n_elements:
+            break
+    below = max((c for c in found if c < n_elements), default=None)
+    above = min((c for c in found if c > n_elements), default=None)
+    raise ValueError(
+        f"no element length gives exactly {n_elements} elements on this beam "
+        f"(nearest: {below} and {above})"
+    )
+
+
+def with_modal_damping(
+    description: BeamDescription, ratios: Sequence[float], *, n_elements: int | None = None,
+    residual_zeta: float | None = None,
+) -> BeamDescription:
+    """A copy of the description with modal damping (and optionally a mesh of ``n_elements``).
+
+    Parameters
+    ----------
+    description : BeamDescription
+    ratios : sequence of float
+        Damping ratios of the first modes (e.g. the identified ones).
+    n_elements : int, optional, keyword-only
+        Mesh the beam with exactly this many elements (:func:`mesh_for_elements`).
+    residual_zeta : float, optional, keyword-only
+        Damping ratio of every further mode of the unreduced model (default: undamped).
+
+    Returns
+    -------
+    BeamDescription
+    """
+    raw = description.to_dict()
+    zeta = [float(z) for z in ratios]
+    if n_elements is not None:
+        raw["mesh"] = {"max_element_length": mesh_for_elements(description, n_elements)}
+    if residual_zeta is not None:
+        if not (math.isfinite(residual_zeta) and 0 <= residual_zeta < 1):
+            raise ValueError(f"residual_zeta must be in [0, 1), got {residual_zeta!r}")
+        n_dof = build_fe(parse_description(raw, source=description.source)).n_dof
+        zeta = zeta + [float(residual_zeta)] * max(0, n_dof - len(zeta))
+    raw["damping"] = {"model": "modal", "ratios": zeta}
+    return parse_description(raw, source=description.source, sha256=description.sha256)
+
+
+def full_beam_model(
+    description: BeamDescription,
+    *,
+    n_elements: int = 40,
+    damping_ratios: Sequence[float] = (),
+    residual_zeta: float = 0.0,
+) -> StructuralModel:
+    """The unreduced FE model of a beam description on a mesh of ``n_elements`` elements.
+
+    Parameters
+    ----------
+    description : BeamDescription
+    n_elements : int, keyword-only
+        Exactly this many Hermite elements.
+    damping_ratios : sequence of float, keyword-only
+        Modal damping ratios of the first modes.
+    residual_zeta : float, keyword-only
+        Damping ratio of every further mode.
+
+    Returns
+    -------
+    StructuralModel
+        ``build_model(..., reduction="none")``: translations and rotations of every free node.
+    """
+    desc = with_modal_damping(description, damping_ratios, n_elements=n_elements,
+                              residual_zeta=residual_zeta)
+    return build_model(desc, reduction="none")
+
+
+def modal_state_space(model: StructuralModel) -> tuple[np.ndarray, ...]:
+    """``(A, B, C, omega)`` in the undamped modal coordinates ``(Omega eta, eta')``.
+
+    ``q = Phi eta`` with ``K Phi = M Phi Omega^2``, ``Phi^T M Phi = I``; the state
+    ``xi = (Omega eta, eta')`` gives ``A = [[0, Omega], [-Omega, -Phi^T C Phi]]``,
+    ``B = [[0], [-Phi^T K_D]]``, ``C = [0, K_s Phi]``: a similarity transform of Eqs. (50-52)
+    (same eigenvalues, inputs and outputs).
+
+    Parameters
+    ----------
+    model : StructuralModel
+        With ``K`` positive definite (no rigid-body modes).
+
+    Returns
+    -------
+    A : (2n, 2n) ndarray
+    B : (2n, m) ndarray
+    C : (r, 2n) ndarray
+    omega : (n,) ndarray
+        Undamped natural frequencies, rad/s, ascending.
+    """
+    if not isinstance(model, StructuralModel):
+        raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")
+    w2, Phi = scipy.linalg.eigh(model.K, model.M)
+    if w2[0] <= 0:
+        raise ValueError("the model has rigid-body modes (K is singular); add a support")
+    omega = np.sqrt(w2)
+    n = omega.size
+    Cm = Phi.T @ model.C @ Phi
+    A = np.block([[np.zeros((n, n)), np.diag(omega)], [-np.diag(omega), -0.5 * (Cm + Cm.T)]])
+    B = np.vstack([np.zeros((n, model.n_actuators)), -Phi.T @ model.K_D])
+    C = np.hstack([np.zeros((model.n_sensors, n)), model.K_s @ Phi])
+    return A, B, C, omega
+
+
+@dataclass(frozen=True, eq=False)
+class SpilloverResult:
+    """A controller from the design model closed around the full model.
+
+    Attributes
+    ----------
+    omega_open, zeta_open : (k,) ndarray
+        Open-loop frequency (rad/s) and damping ratio of every mode of the closed loop's opened
+        form: the full model's modes, then the compensator's.
+    omega, zeta : (k,) ndarray
+        Closed-loop frequency and damping ratio of each of those modes (least damped matched
+        eigenvalue).
+    role : tuple of str
+        ``"designed"``, ``"spillover"`` or ``"compensator"`` per mode.
+    n_designed : int
+        Modes of the full model counted as designed for.
+    stable : bool
+        Whether the full closed loop is stable.
+    spectral_abscissa : float
+        Largest real part of the closed-loop eigenvalues, 1/s.
+    min_zeta_designed, min_zeta_spillover : float
+        Least closed-loop damping ratio among designed and spillover modes.
+    unstable_modes : tuple of int
+        Mode numbers (from 1, in the order of the attributes) with ``zeta < 0``.
+    design_stable : bool
+        Whether the loop closed around the design model itself is stable.
+    gain_margin : (float, float)
+        ``(k_low, k_high)``: loop-gain factors between which the full loop is stable (NaN when
+        it is unstable at ``k = 1``).
+    loop : ClosedLoop
+        The full closed loop.
+    sensor_map, actuator_map : tuple of int
+        Full-model sensor (actuator) index of each design-model sensor (actuator).
+    """
+
+    omega_open: np.ndarray
+    zeta_open: np.ndarray
+    omega: np.ndarray
+    zeta: np.ndarray
+    role: tuple[str, ...]
+    n_designed: int
+    stable: bool
+    spectral_abscissa: float
+    min_zeta_designed: float
+    min_zeta_spillover: float
+    unstable_modes: tuple[int, ...]
+    design_stable: bool
+    gain_margin: tuple[float, float]
+    loop: ClosedLoop
+    sensor_map: tuple[int, ...]
+    actuator_map: tuple[int, ...]
+
+
+def _label_map(design: Sequence[str], full: Sequence[str], kind: str) -> tuple[int, ...]:
+    missing = [s for s in design if s not in full]
+    if missing:
+        raise ValueError(
+            f"the full model has no {kind} {missing} of the design model (it has {list(full)})"
+        )
+    return tuple(list(full).index(s) for s in design)
+
+
+def _stable(A, B, C, comp: Compensator, k: float) -> bool:
+    return closed_loop(A, B, C, comp.scaled(k)).is_stable()
+
+
+def _boundary(A, B, C, comp, stable_k: float, unstable_k: float, rtol: float) -> float:
+    """Bisection (geometric) between a stable and an unstable loop-gain factor."""
+    a, b = stable_k, unstable_k
+    while abs(math.log(b / a)) > rtol:
+        mid = math.sqrt(a * b)
+        if _stable(A, B, C, comp, mid):
+            a = mid
+        else:
+            b = mid
+    return b
+
+
+def _gain_margin(A, B, C, comp, *, k_max: float, rtol: float) -> tuple[float, float]:
+    if not _stable(A, B, C, comp, 1.0):
+        return (math.nan, math.nan)
+    high = math.inf
+    k = 2.0
+    while k <= k_max:
+        if not _stable(A, B, C, comp, k):
+            high = _boundary(A, B, C, comp, k / 2, k, rtol)
+            break
+        k *= 2
+    low = 0.0
+    k = 0.5
+    while k >= 1 / k_max:
+        if not _stable(A, B, C, comp, k):
+            low = _boundary(A, B, C, comp, 2 * k, k, rtol)
+            break
+        k /= 2
+    return (low, high)
+
+
+def spillover(
+    design_model: StructuralModel,
+    full_model: StructuralModel,
+    controller,
+    *,
+    n_designed: int | None = None,
+    margins: bool = True,
+    k_max: float = 1e3,
+    rtol: float = 1e-3,
+) -> SpilloverResult:
+    """Close a controller designed on ``design_model`` around ``full_model``.
+
+    Parameters
+    ----------
+    design_model : StructuralModel
+        The (reduced) model the controller was designed on.
+    full_model : StructuralModel
+        The full model (e.g. :func:`full_beam_model`); its sensor and actuator labels include
+        the design model's.
+    controller : (m, r) array_like, Compensator, LQGDesign or DiscreteLQGDesign
+        Static gain ``G`` of ``u = -G y`` or a compensator, on the design model's sensors and
+        actuators (in their order).
+    n_designed : int, optional, keyword-only
+        Full-model modes counted as designed for (default: the design model's number of modes,
+        ``design_model.n_dof``).
+    margins : bool, keyword-only
+        Compute the gain margins (a few dozen eigenvalue problems).
+    k_max : float, keyword-only
+        Largest factor (and ``1 / k_max`` the smallest) the gain margin search tries.
+    rtol : float, keyword-only
+        Relative accuracy of the gain margins.
+
+    Returns
+    -------
+    SpilloverResult
+
+    Raises
+    ------
+    ValueError
+        A design-model sensor or actuator is missing from the full model, or bad shapes.
+    """
+    for name, model in (("design_model", design_model), ("full_model", full_model)):
+        if not isinstance(model, StructuralModel):
+            raise TypeError(f"{name} must be a StructuralModel, got {type(model).__name__}")
+    s_map = _label_map(design_model.sensor_labels, full_model.sensor_labels, "sensors")
+    a_map = _label_map(design_model.actuator_labels, full_model.actuator_labels, "actuators")
+    comp = _as_compensator(controller, design_model.n_actuators, design_model.n_sensors)
+    A_d, B_d, C_d = design_model.state_space()
+    design_stable = closed_loop(A_d, B_d, C_d, comp).is_stable()
+    A, B, C, _ = modal_state_space(full_model)
+    full_comp = comp.select(a_map, s_map, full_model.n_actuators, full_model.n_sensors)
+    loop = closed_loop(A, B, C, full_comp)
+    pairing = loop.pairing()
+    n_plant_modes = full_model.n_dof
+    if n_designed is None:
+        n_designed = design_model.n_dof
+    if isinstance(n_designed, bool) or not isinstance(n_designed, int) or not (
+            0 <= n_designed <= n_plant_modes):
+        raise ValueError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
+                         f"{n_designed!r}")
+    # the reference modes are numbered by frequency over plant and compensator together: tell
+    # them apart by which block their eigenvalues belong to
+    lam_ref = np.linalg.eigvals(loop.reference[:loop.n_plant, :loop.n_plant])
+    plant_omega = np.sort(np.abs(lam_ref[lam_ref.imag >= 0]))
+    role = []
+    for w in pairing.omega_ref:
+        i = int(np.argmin(np.abs(plant_omega - w))) if plant_omega.size else -1
+        is_plant = plant_omega.size and abs(plant_omega[i] - w) <= 1e-9 * max(w, 1.0)
+        if is_plant and i < n_designed:
+            role.append("designed")
+        elif is_plant:
+            role.append("spillover")
+        else:
+            role.append("compensator")
+    role_arr = np.array(role)
+    zeta = pairing.zeta
+
+    def least(kind: str) -> float:
+        sel = role_arr == kind
+        return float(np.min(zeta[sel])) if sel.any() else math.nan
+
+    gm = _gain_margin(A, B, C, full_comp, k_max=k_max, rtol=rtol) if margins else (
+        math.nan, math.nan)
+    return SpilloverResult(
+        omega_open=pairing.omega_ref, zeta_open=pairing.zeta_ref, omega=pairing.omega,
+        zeta=zeta, role=tuple(role), n_designed=n_designed, stable=loop.is_stable(),
+        spectral_abscissa=loop.spectral_abscissa(), min_zeta_designed=least("designed"),
+        min_zeta_spillover=least("spillover"),
+        unstable_modes=tuple(int(i) + 1 for i in np.flatnonzero(zeta < 0)),
+        design_stable=design_stable, gain_margin=gm, loop=loop, sensor_map=s_map,
+        actuator_map=a_map,
+    )
+
+
+def spillover_table(result: SpilloverResult, *, n_modes: int | None = None) -> pd.DataFrame:
+    """One row per mode: open and closed loop, and whether it was designed for or is spillover.
+
+    Parameters
+    ----------
+    result : SpilloverResult
+    n_modes : int, optional, keyword-only
+        Only the lowest ``n_modes`` modes (every mode by default).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index ``mode``; columns ``role``, ``omega open [rad/s]``, ``zeta open [-]``,
+        ``omega closed [rad/s]``, ``zeta closed [-]``, ``stable``.
+    """
+    k = result.omega_open.size if n_modes is None else min(int(n_modes), result.omega_open.size)
+    table = pd.DataFrame({
+        "role": list(result.role[:k]),
+        "omega open [rad/s]": result.omega_open[:k],
+        "zeta open [-]": result.zeta_open[:k],
+        "omega closed [rad/s]": result.omega[:k],
+        "zeta closed [-]": result.zeta[:k],
+        "stable": result.zeta[:k] > 0,
+    }, index=pd.RangeIndex(1, k + 1, name="mode"))
+    return table
+
