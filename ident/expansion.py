@@ -246,7 +246,9 @@ def coordinates_from_outputs(
     and acceleration shapes differ only by the factor ``lam`` or ``lam^2``, common to the whole
     shape); at the piezo sensor ``s_j`` it is ``(K_s)_j q`` (the sensor reads ``K_s q'``, the same
     common factor ``lam``). So, up to one complex factor per mode,
-    ``phi_m = W q`` with ``W`` the stacked rows of ``T`` and ``K_s``, and ``q = W^+ phi_m``.
+    ``phi_m = W q`` with ``W`` the stacked rows of ``T`` and ``K_s``, and ``q = W^+ phi_m``, each
+    equation divided by the norm of its row of ``W`` (so that sensors in V and translations in m
+    weigh alike).
 
     Parameters
     ----------
@@ -293,5 +295,7 @@ def coordinates_from_outputs(
             f"the measured DOFs ({', '.join(labels)}) determine only {rank} of the model's "
             f"{model.n_dof} coordinates; measure more DOFs"
         )
-    q = np.linalg.lstsq(W, phi_m, rcond=rcond)[0]
+    # each equation scaled by its row norm: channels in V and in m/s weigh alike
+    scale = np.linalg.norm(W, axis=1)
+    q = np.linalg.lstsq(W / scale[:, None], phi_m / scale[:, None], rcond=rcond)[0]
     return q / q[np.argmax(np.abs(q), axis=0), np.arange(q.shape[1])]
