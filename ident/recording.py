@@ -72,6 +72,11 @@ from mcap.stream_reader import breakup_chunk
 
 from .atomic import atomic_output
 from .frf import FRFData
+
+try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
+    from zlib_ng.zlib_ng import crc32 as _crc32
+except ImportError:  # pragma: no cover - depends on the environment
+    from zlib import crc32 as _crc32
 from .modal import ModalResult
 from .provenance import package_version
 from .validation import check_choice
@@ -475,33 +480,40 @@ def _record(record) -> bytes:
 
 
 class _RunningCrc:
-    """CRC-32 of the records of a chunk, computed in order on one worker thread.
+    """CRC-32 of the records of a chunk (and sample checks), in order on one worker thread.
 
-    ``zlib.crc32`` releases the GIL on large buffers, so checksumming a block overlaps the write
-    of the next one. Buffers handed to :meth:`add` must stay unchanged until :meth:`wait`.
+    The CRC and numpy's reductions release the GIL on large buffers, so checksumming and
+    checking a block overlap the write of the next one. Buffers handed to :meth:`add` and
+    :meth:`run` must stay unchanged until :meth:`wait`, which also raises the first error of
+    the queued work.
     """
 
     def __init__(self) -> None:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="piezo-crc")
-        self._last: Future | None = None
+        self._pending: list[Future] = []
         self.value = 0
 
     def _update(self, pieces) -> None:
         for piece in pieces:
-            self.value = zlib.crc32(piece, self.value)
+            self.value = _crc32(piece, self.value)
 
     def add(self, *pieces) -> None:
-        self._last = self._pool.submit(self._update, pieces)
+        self._pending.append(self._pool.submit(self._update, pieces))
+
+    def run(self, fn: Callable[..., None], *args: Any) -> None:
+        """Queue ``fn(*args)`` behind the checksums (its exception comes out of wait)."""
+        self._pending.append(self._pool.submit(fn, *args))
 
     def wait(self) -> int:
-        if self._last is not None:
-            self._last.result()
-            self._last = None
+        pending, self._pending = self._pending, []
+        error = None
+        for fut in pending:
+            exc = fut.exception()
+            if exc is not None and error is None:
+                error = exc
+        if error is not None:
+            raise error
         return self.value
-
-    def reset(self) -> None:
-        self.wait()
-        self.value = 0
 
     def shutdown(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -527,7 +539,8 @@ class TimeGroupWriter:
         step = _exact_step(self.fs)
         unit = math.lcm(2, step) if step else 2
         if block_length is None:
-            target = max(1, (256 * 1024) // (nch * self.dtype.itemsize))
+            # about 1 MiB per block: the per-message cost stays small at GB/s rates
+            target = max(1, (1 << 20) // (nch * self.dtype.itemsize))
             block_length = max(unit, unit * round(target / unit))
         block_length = int(block_length)
         if block_length <= 0 or block_length % unit:
@@ -586,14 +599,10 @@ class TimeGroupWriter:
                 f"time group {self.name!r}: samples must have shape (n, {len(self.channels)}), "
                 f"got {x.shape}"
             )
-        # a finite sum proves every sample finite (one pass, no temporary array); an overflow of
-        # the sum falls back to the element-wise check
-        if not np.isfinite(x.sum()) and not np.all(np.isfinite(x)):
-            bad = np.argwhere(~np.isfinite(x))[0]
-            raise ValueError(
-                f"time group {self.name!r}: sample {self.n_samples + int(bad[0])} of channel "
-                f"{self.channels[int(bad[1])]!r} is {x[tuple(bad)]} (NaN or inf samples)"
-            )
+        self._owner._check_open()
+        # NaN/inf are looked for on the worker thread, overlapping the writes; the error comes
+        # out of the wait at the end of this call, and the recording is then discarded
+        self._owner._crc.run(self._check_finite, x, self.n_samples)
         if self._preview is not None:
             self._preview.add(x)
         i = 0
@@ -606,15 +615,28 @@ class TimeGroupWriter:
                 i += L
                 continue
             take = min(L - self._fill, n - i)
-            self._owner._crc.wait()  # the buffer may still be checksummed
+            self._owner._crc_wait()  # the buffer may still be checksummed
             self._buf[self._fill:self._fill + take] = x[i:i + take]
             self._fill += take
             i += take
             if self._fill == L:
                 self._emit(self._buf)
                 self._fill = 0
-        self._owner._crc.wait()  # release the caller's array
+        self._owner._crc_wait()  # release the caller's array; raise a bad sample
         self.n_samples += n
+
+    def _check_finite(self, x: np.ndarray, first: int) -> None:
+        # a finite sum proves every sample finite (one pass, no temporary array); an overflow
+        # of the sum (huge but finite samples) falls back to the element-wise check
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = x.sum()
+        if np.isfinite(total) or np.all(np.isfinite(x)):
+            return
+        bad = np.argwhere(~np.isfinite(x))[0]
+        raise ValueError(
+            f"time group {self.name!r}: sample {first + int(bad[0])} of channel "
+            f"{self.channels[int(bad[1])]!r} is {x[tuple(bad)]} (NaN or inf samples)"
+        )
 
     def _emit(self, block: np.ndarray) -> None:
         if self._log_step is not None:
@@ -644,7 +666,7 @@ class TimeGroupWriter:
         if self._fill:
             self._emit(self._buf[:self._fill].copy())
             self._fill = 0
-            self._owner._crc.wait()
+            self._owner._crc_wait()
         if self._preview is not None:
             self._preview.close()
         self._owner._metadata("piezo.group", {
@@ -753,6 +775,7 @@ class RecordingWriter:
         self._crc = _RunningCrc()
         self._stack.callback(self._crc.shutdown)
         self._done = False
+        self._failed: BaseException | None = None
         try:
             self._fh.write(MAGIC)
             self._fh.write(_record(Header(profile=PROFILE,
@@ -811,7 +834,7 @@ class RecordingWriter:
         dtype : {"float32", "float64"}, keyword-only
             Stored sample type (kept bit for bit).
         block_length : int, optional, keyword-only
-            Samples per block; default about 256 KiB per block, a multiple of the exact-ns step.
+            Samples per block; default about 1 MiB per block, a multiple of the exact-ns step.
         preview_rate : float, optional, keyword-only
             Rate [Hz] of a min/max preview topic ``/preview/<name>`` (none by default).
         """
@@ -904,6 +927,11 @@ class RecordingWriter:
         """Close open groups, write the summary and footer, and rename into place."""
         if self._done:
             return self.path
+        if self._failed is not None:
+            self.abort()
+            raise RecordingError(
+                f"recording {self.path} was discarded after an error: {self._failed}"
+            )
         try:
             for g in self._groups.values():
                 g.close()
@@ -919,6 +947,22 @@ class RecordingWriter:
     def _check_open(self) -> None:
         if self._done:
             raise RecordingError(f"recording {self.path} is already closed")
+        if self._failed is not None:
+            raise RecordingError(
+                f"recording {self.path} is discarded after an error: {self._failed}"
+            )
+
+    def _fail(self, exc: BaseException) -> None:
+        """Remember an error of a write: the recording can only be discarded from now on."""
+        if self._failed is None:
+            self._failed = exc
+
+    def _crc_wait(self) -> int:
+        try:
+            return self._crc.wait()
+        except BaseException as exc:
+            self._fail(exc)
+            raise
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
         for sid, s in self._schemas.items():
@@ -964,7 +1008,7 @@ class RecordingWriter:
         head += struct.pack("<Q", size)
         self._fh.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
         self._fh.write(head)
-        crc = zlib.crc32(head)
+        crc = _crc32(head)
         sha = hashlib.sha256()
         copied = 0
         while block := src.read(1 << 20):
@@ -972,7 +1016,7 @@ class RecordingWriter:
             if copied > size:
                 break
             self._fh.write(block)
-            crc = zlib.crc32(block, crc)
+            crc = _crc32(block, crc)
             sha.update(block)
         if copied != size:
             raise RecordingError(f"attachment {name!r} changed size while being copied")
@@ -997,7 +1041,8 @@ class RecordingWriter:
             self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
             self._chunk = {"start": start, "size": 0, "t0": log_time, "t1": log_time,
                            "index": {}}
-            self._crc.reset()
+            self._crc_wait()
+            self._crc.value = 0
         c = self._chunk
         n = len(data)
         head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
@@ -1028,7 +1073,7 @@ class RecordingWriter:
         self._fh.seek(c["start"])
         self._fh.write(_CHUNK_HEADER.pack(
             Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
-            self._crc.wait(), 0, c["size"],
+            self._crc_wait(), 0, c["size"],
         ))
         self._fh.seek(end)
         index_start = end
@@ -1069,8 +1114,8 @@ class RecordingWriter:
         offset_start = summary_start + len(summary)
         for o in offsets:
             summary += _record(o)
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
+        crc = _crc32(summary)
+        crc = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
         self._fh.write(summary)
         self._fh.write(_record(Footer(summary_start=summary_start,
                                       summary_offset_start=offset_start, summary_crc=crc)))
@@ -1202,8 +1247,8 @@ def _check_structure(fh: IO[bytes], path: Path) -> None:
     if crc:
         fh.seek(summary_start)
         body = fh.read(size - 8 - footer_len - summary_start)
-        check = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start),
-                           zlib.crc32(body))
+        check = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start),
+                           _crc32(body))
         if check != crc:
             raise RecordingError(f"{path} is corrupt: the summary section fails its CRC check")
 
@@ -1662,12 +1707,12 @@ class _Copier:
         raw_media = fh.read(struct.unpack("<I", fh.read(4))[0])
         size = struct.unpack("<Q", fh.read(8))[0]
         data_pos = fh.tell()
-        crc = zlib.crc32(head + struct.pack("<I", len(raw_name)) + raw_name
+        crc = _crc32(head + struct.pack("<I", len(raw_name)) + raw_name
                          + struct.pack("<I", len(raw_media)) + raw_media + struct.pack("<Q", size))
         left = size
         while left:
             block = fh.read(min(1 << 20, left))
-            crc = zlib.crc32(block, crc)
+            crc = _crc32(block, crc)
             left -= len(block)
         stored = struct.unpack("<I", fh.read(4))[0]
         name = raw_name.decode()

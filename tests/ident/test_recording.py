@@ -357,3 +357,25 @@ def test_units_and_setup_checks():
     assert TestSetup.from_dict(json.loads(json.dumps(setup.to_dict()))) == setup
     with pytest.raises(ValueError, match="not in the channel map"):
         setup.check_channels(["force", "acc9"], "here")
+
+
+def test_a_writer_that_saw_bad_samples_only_discards(tmp_path, data):
+    rec = RecordingWriter(tmp_path / "r.mcap", _setup())
+    g = rec.time_group("run1", NAMES, 100.0)
+    bad = data[:50].copy()
+    bad[7, 2] = np.inf
+    with pytest.raises(ValueError, match="sample 7 of channel 'acc2' is inf"):
+        g.write(bad)
+    with pytest.raises(RecordingError, match="discarded after an error"):
+        g.write(data[:10])
+    with pytest.raises(RecordingError, match="was discarded after an error"):
+        rec.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_huge_finite_samples_are_accepted(tmp_path):
+    # the float32 sum of these overflows to inf: the element-wise check must decide
+    big = np.full((1000, 3), 3e38, dtype=np.float32)
+    path = _write(tmp_path / "r.mcap", big, dtype="float32")
+    with Recording(path) as rec:
+        assert np.array_equal(rec.read_time().data, big)
