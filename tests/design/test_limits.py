@@ -107,3 +107,14 @@ def test_already_within_is_not_scaled(pluck):
 def test_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         actuator_limits(_sine_response(1.0, 50.0, 2, 8), **kwargs)
+
+
+def test_voltage_figure():
+    from design.sweep_plots import plot_actuator_voltage
+
+    resp = _sine_response(150.0, 50.0, periods=2, per_period=16)
+    chk = actuator_limits(resp, limit_rms=100.0, limit_peak=200.0)
+    lines = plot_actuator_voltage(resp, chk, channel=0)
+    assert len(lines) == 5  # voltage, +-rms limit, +-peak limit
+    assert np.array_equal(lines[0].get_ydata(), resp.u[:, 0])
+    assert lines[1].get_ydata()[0] == pytest.approx(100.0 * np.sqrt(2))

@@ -123,3 +123,13 @@ def test_missing_sensor_label(models):
     other = reduced.replace(sensor_labels=(reduced.sensor_labels[0], "elsewhere"))
     with pytest.raises(ValueError, match=r"no sensors \['elsewhere'\]"):
         spillover(other, full, GA)
+
+
+def test_spillover_figure(models):
+    from design.sweep_plots import plot_spillover
+
+    reduced, full = models
+    lines = plot_spillover(spillover(reduced, full, GA, margins=False), n_modes=20)
+    assert [ln.get_label() for ln in lines] == [
+        "open loop", "closed loop, designed", "closed loop, spillover"]
+    assert len(lines[1].get_xdata()) == 5 and len(lines[2].get_xdata()) == 15
