@@ -1,0 +1,74 @@
+"""Regenerate the shipped recording of the paper's test beam and its truth model.
+
+    python data/recording/generate.py [--seed 1] [--snr-db 40] [--out data/recording]
+
+1. The "as-built" beam (``as_built_beam.toml``: the paper's beam with its patches' mass and
+   stiffness and seven 1.5 g accelerometers) is Guyan-reduced to the five rotations of Table 2.
+2. Modal calibration (:func:`ident.calibration.calibrate_modes`): its stiffness and damping are
+   rebuilt from its own mass-normalized mode shapes with Table 6's no-control frequencies
+   (375.98 ... 20,753 rad/s) and damping ratios (0.0178 ... 0.0023), so the truth has exactly
+   Table 6's modes while its mass, shapes and recovery matrix are those of the as-built beam
+   (which the a-priori description does not know).
+3. The truth keeps only the accelerometer rows of its recovery matrix (what the test measures)
+   and is saved as ``truth_model.npz``.
+4. A virtual modal test (:func:`ident.virtual_test.simulate_test`): burst random excitation of
+   the two piezo actuators, 6 frames of 2 s at 8192 Hz, responses of the two piezo sensors and
+   the seven accelerometers' velocities, 40 dB SNR on every channel, anti-alias filter, 24-bit
+   ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it).
+
+The same seed gives the same files, bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ident.beam import build_model
+from ident.calibration import calibrate_modes
+from ident.description import load_description
+from ident.virtual_test import simulate_test
+
+HERE = Path(__file__).resolve().parent
+TABLE6_OMEGA = (375.98, 2330.2, 6535.8, 12919.0, 20753.0)  # rad/s, Table 6, no control
+TABLE6_ZETA = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)
+ACCELEROMETERS = tuple(f"acc{i}" for i in range(1, 8))
+TEST = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
+        "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
+
+
+def truth_model(description: Path = HERE / "as_built_beam.toml"):
+    """The calibrated as-built model with the accelerometer recovery rows."""
+    as_built = build_model(load_description(description), reduction="guyan")
+    truth = calibrate_modes(
+        as_built, TABLE6_OMEGA, TABLE6_ZETA,
+        note="as-built beam (patch mass and stiffness, accelerometers) calibrated to Table 6",
+    )
+    rows = [truth.recovery_labels.index(a) for a in ACCELEROMETERS]
+    return truth.replace(recovery=truth.recovery[rows], recovery_labels=ACCELEROMETERS,
+                         units={**truth.units, "z": "m"})
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--snr-db", type=float, default=40.0)
+    parser.add_argument("--out", type=Path, default=HERE)
+    args = parser.parse_args(argv)
+    truth = truth_model()
+    truth.save(args.out / "truth_model.npz")
+    sim = simulate_test(truth, snr_db=args.snr_db, seed=args.seed,
+                        structure="Hanagud, Obal & Calise (1992) test beam, virtual as-built",
+                        operator="data/recording/generate.py", date="2026-12-13", **TEST)
+    path = sim.write(args.out / "paper_beam_test.mcap", dtype="float32", include_truth=False)
+    lam = np.sort_complex(sim.truth.lam)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB) and truth_model.npz; "
+          f"truth f [Hz]: {np.round(np.abs(lam) / (2 * np.pi), 3).tolist()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,288 @@
+"""From a recording and a beam description to an identified model (steps 2-3 of the workflow).
+
+1. FRFs of a time group of the recording (H1, Welch; the window from the test's excitation);
+2. modes by LSCF with automatic pole selection (:func:`ident.modal.extract_modes`), band by band
+   when ``bands`` are given (a wide band with a mode near its lower edge is better split);
+3. the measured shapes (accelerometers and piezo sensors) turned into the a-priori model's
+   coordinates through its recovery matrix and ``K_s``
+   (:func:`ident.expansion.coordinates_from_outputs`);
+4. the equation-error update of ``(M, C, K)`` (:func:`ident.update.update_model`), by default
+   penalized least squares, which suits measured data on a reduced model (the paper's ref. 23
+   is an equation-error method; see :mod:`ident.update`);
+5. the modal scaling of the identified model to the measured residues of the actuator FRFs
+   (:func:`ident.scaling.scale_to_residues`): eigendata leave each mode's scale free, and with it
+   the input matrix ``B = -M^-1 K_D`` that a controller design needs.
+
+The result carries the identified :class:`~ident.model.StructuralModel` (provenance: the
+recording's and the description's SHA-256, extraction and update settings) and report tables.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .beam import build_model
+from .description import load_description
+from .expansion import coordinates_from_outputs
+from .frf import FRFData, WelchAverager, segment_starts
+from .modal import ModalResult, extract_modes
+from .model import StructuralModel
+from .provenance import file_sha256, package_version
+from .recording import Recording
+from .scaling import ModalScaling, scale_to_residues
+from .update import UpdateResult, UpdateTables, update_model, update_tables
+from .validation import check_choice
+
+__all__ = ["Identification", "frf_from_recording", "identification_report", "identify"]
+
+_WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponential"}
+
+
+@dataclass(frozen=True, eq=False)
+class Identification:
+    """Result of :func:`identify`.
+
+    Attributes
+    ----------
+    model : StructuralModel
+        The identified model (the a-priori model's ``K_s``, ``K_D``, recovery and labels).
+    a_priori : StructuralModel
+        The a-priori model built from the beam description.
+    modes : ModalResult
+        The extracted modes (at the measured DOFs).
+    phi : (n, k) ndarray of complex
+        The measured shapes in the model's coordinates.
+    update : UpdateResult
+        The equation-error update (residuals, change, identified eigenvalues, MAC).
+    scaling : ModalScaling or None
+        The modal scaling to the measured residues (None when it was not asked for).
+    tables : UpdateTables
+        ``modes`` (measured vs identified f, zeta, MAC) and ``change`` per matrix.
+    frf : FRFData
+        The FRFs the modes came from.
+    """
+
+    model: StructuralModel
+    a_priori: StructuralModel
+    modes: ModalResult
+    phi: np.ndarray
+    update: UpdateResult
+    scaling: ModalScaling | None
+    tables: UpdateTables
+    frf: FRFData
+
+
+def frf_from_recording(
+    rec: Recording,
+    *,
+    group: str | None = None,
+    references: Sequence[str] | None = None,
+    responses: Sequence[str] | None = None,
+    window: str | None = None,
+    nperseg: int | None = None,
+    overlap: float | None = None,
+    estimator: str = "H1",
+) -> FRFData:
+    """H1/H2 FRFs of a time group, frame by frame (memory bounded by one frame).
+
+    Defaults come from the recording: references and responses from the channel map's roles,
+    the window from the excitation (rectangular for burst and chirp, exponential for impact,
+    Hann otherwise), the frame length from the setup's ``frame_samples``.
+    """
+    g = rec.group(group)
+    setup = rec.setup
+    refs = list(references or [c for c in g.channels if setup.channel(c).role == "reference"])
+    resps = list(responses or [c for c in g.channels if setup.channel(c).role == "response"])
+    if not refs or not resps:
+        raise ValueError(
+            f"group {g.name!r} needs references and responses (found {refs} and {resps})"
+        )
+    exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
+    window = window or _WINDOWS.get(exc, "hann")
+    nperseg = int(nperseg or setup.excitation.get("frame_samples") or 0)
+    if nperseg <= 0:
+        raise ValueError("the recording does not state a frame length: give nperseg")
+    overlap = (0.5 if window == "hann" else 0.0) if overlap is None else overlap
+    if not 0 <= overlap < 1:
+        raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+    avg = WelchAverager(len(refs), len(resps), g.fs, nperseg, window=window, estimator=estimator)
+    for s in segment_starts(g.n_samples, nperseg, round(overlap * nperseg)):
+        seg = rec.read_time(g.name, channels=refs + resps, start=s, stop=s + nperseg).data
+        seg = seg.astype(float)
+        avg.add(seg[:, : len(refs)], seg[:, len(refs):])
+    ch_in = [setup.channel(c) for c in refs]
+    ch_out = [setup.channel(c) for c in resps]
+    return avg.result(
+        inputs=refs, outputs=resps, input_dofs=[c.dof for c in ch_in],
+        output_dofs=[c.dof for c in ch_out], input_units=[c.unit for c in ch_in],
+        output_units=[c.unit for c in ch_out], source=f"time/{g.name}",
+    )
+
+
+def _merge(parts: Sequence[ModalResult]) -> ModalResult:
+    """Modes of several bands as one result (sorted by frequency)."""
+    if len(parts) == 1:
+        return parts[0]
+    lam = np.concatenate([p.lam for p in parts])
+    phi = np.hstack([p.phi for p in parts])
+    order = np.argsort(np.abs(lam))
+    quality = {k: np.concatenate([np.asarray(p.quality[k]) for p in parts])[order]
+               for k in parts[0].quality if all(k in p.quality for p in parts)}
+    L = None
+    if all(p.L is not None for p in parts):
+        L = np.vstack([p.L for p in parts])[order]
+    return ModalResult(
+        lam=lam[order], phi=phi[:, order], dof_labels=parts[0].dof_labels, L=L,
+        input_labels=parts[0].input_labels, quality=quality, method=parts[0].method,
+        options={"bands": [dict(p.options) for p in parts]}, source=parts[0].source,
+    )
+
+
+def identify(
+    recording: str | os.PathLike[str],
+    beam: str | os.PathLike[str],
+    *,
+    group: str | None = None,
+    bands: Sequence[tuple[float, float]] | None = None,
+    fmin: float | None = None,
+    fmax: float | None = None,
+    max_order: int = 40,
+    reduction: str = "guyan",
+    method: str = "least-squares",
+    regularization: float = 1e-5,
+    mac_threshold: float = 0.8,
+    scale: str = "residues",
+    response_dofs: Sequence[str] | None = None,
+    sensors: bool = False,
+) -> Identification:
+    """Identify ``(M, C, K)`` of the beam in ``beam`` from the modal test in ``recording``.
+
+    Parameters
+    ----------
+    recording : path-like
+        MCAP recording (``piezo ingest`` or ``piezo simulate-test``).
+    beam : path-like
+        Beam description (TOML): the a-priori model.
+    group : str, optional, keyword-only
+        Time group of the recording (default: its only one).
+    bands : sequence of (float, float), optional, keyword-only
+        Frequency bands [Hz] extracted separately and merged; default one band ``fmin..fmax``.
+    fmin, fmax : float, optional, keyword-only
+        The band [Hz] when ``bands`` is not given.
+    max_order : int, keyword-only
+        Highest LSCF model order of the stabilization diagram.
+    reduction : {"guyan", "serep", "none"}, keyword-only
+        Reduction of the a-priori model (its coordinates are the identified model's).
+    method : {"least-squares", "exact"}, keyword-only
+        Update method (:func:`ident.update.update_matrices`).
+    regularization, mac_threshold : float, keyword-only
+        Passed to the update. The default regularization, 1e-5, was chosen on the shipped
+        recording (frequency error of mode 1 0.04 %, against 0.08 % at 1e-4 and 0.007 % but
+        3x the damping error at 1e-6).
+    scale : {"residues", "none"}, keyword-only
+        Rescale the identified modes to the measured residues (needs actuator references).
+    response_dofs : sequence of str, optional, keyword-only
+        Measured DOFs used for the shapes (default: every recovery DOF of the model measured).
+    sensors : bool, keyword-only
+        Also use the piezo sensor channels. Off by default: they read strain rate, which puts the
+        first bending mode tens of dB below the higher ones (coherence 0.1-0.6 at 40 dB SNR in
+        the shipped test), where the accelerometers see it clearly.
+
+    Raises
+    ------
+    ValueError
+        Unreadable inputs, no modes found, modes whose DOFs do not match the beam description,
+        fewer modes than needed, a mode that matches no a-priori mode, or an identified model
+        that would lose definiteness.
+    """
+    check_choice(method, "method", ("least-squares", "exact"))
+    check_choice(scale, "scale", ("residues", "none"))
+    rec_path, beam_path = Path(recording), Path(beam)
+    a_priori = build_model(load_description(beam_path), reduction=reduction)
+    known = set(a_priori.recovery_labels) | (set(a_priori.sensor_labels) if sensors else set())
+    with Recording(rec_path) as rec:
+        setup = rec.setup
+        g = rec.group(group)
+        responses = [c for c in g.channels if setup.channel(c).role == "response"]
+        dofs = [setup.channel(c).dof for c in responses]
+        use = [c for c, d in zip(responses, dofs, strict=True)
+               if d in known and (response_dofs is None or d in response_dofs)]
+        if len(use) < a_priori.n_dof:
+            raise ValueError(
+                f"{rec_path.name}: its response DOFs {dofs} match only {len(use)} DOFs of the "
+                f"beam description {beam_path.name} (unknown: {sorted(set(dofs) - known)}); "
+                f"the model needs at least {a_priori.n_dof}"
+            )
+        frf = frf_from_recording(rec, group=g.name, responses=use)
+    spans = list(bands) if bands else [(fmin, fmax)]
+    modes = _merge([extract_modes(frf, fmin=lo, fmax=hi, max_order=max_order)
+                    for lo, hi in spans])
+    if modes.lam.size == 0:
+        raise ValueError(f"{rec_path.name}: no physical modes found in {spans} Hz")
+    labels = list(modes.dof_labels or ())
+    phi = coordinates_from_outputs(a_priori, modes.phi, labels)
+    record: dict[str, Any] = {
+        "producer": "piezo identify",
+        "version": package_version(),
+        "inputs": {
+            "recording": {"path": rec_path.name, "sha256": file_sha256(rec_path)},
+            "beam": {"path": beam_path.name, "sha256": file_sha256(beam_path)},
+        },
+        "extraction": {"method": modes.method, "bands [Hz]": [list(b) for b in spans],
+                       "max_order": max_order, "n_modes": int(modes.lam.size),
+                       "dofs": labels, "frf": frf.source},
+    }
+    updated = update_model(
+        a_priori, modes.lam, phi, method=method, regularization=regularization,
+        mac_threshold=mac_threshold, provenance=record,
+    )
+    scaling = scale_to_residues(updated.model, modes) if scale == "residues" else None
+    return Identification(
+        model=scaling.model if scaling is not None else updated.model, a_priori=a_priori,
+        modes=modes, phi=phi, update=updated.result, scaling=scaling,
+        tables=update_tables(updated.result), frf=frf,
+    )
+
+
+def identification_report(result: Identification) -> str:
+    """A Markdown report: extracted modes, measured vs identified, change from the a-priori."""
+    m = result.modes
+    extracted = pd.DataFrame({
+        "f [Hz]": np.abs(m.lam) / (2 * np.pi),
+        "omega [rad/s]": np.abs(m.lam),
+        "zeta [-]": -m.lam.real / np.abs(m.lam),
+    }, index=pd.RangeIndex(1, m.lam.size + 1, name="mode"))
+    parts = [
+        "# Identification report",
+        "",
+        f"Recording: `{result.model.provenance['inputs']['recording']['path']}`, beam "
+        f"description: `{result.model.provenance['inputs']['beam']['path']}`.",
+        f"Update: {result.update.parametrization} parameters, {result.update.method}; "
+        f"{result.update.message}",
+        "",
+        "## Extracted modes",
+        extracted.to_markdown(floatfmt=".6g"),
+        "",
+        "## Measured vs identified",
+        result.tables.modes.to_markdown(floatfmt=".6g"),
+        "",
+        "## Change from the a-priori model",
+        result.tables.change.to_markdown(floatfmt=".4g"),
+        "",
+    ]
+    if result.scaling is not None:
+        parts += [
+            "## Modal scaling to the measured residues",
+            "`s` multiplies the modal mass and stiffness of each mode (1: unchanged).",
+            "",
+            result.scaling.table.to_markdown(floatfmt=".4g"),
+            "",
+        ]
+    return "\n".join(parts)

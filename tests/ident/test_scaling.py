@@ -1,0 +1,62 @@
+"""Modal scaling to measured residues: a synthetic round trip with known truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from ident.beam import build_model
+from ident.calibration import calibrate_modes
+from ident.description import load_description
+from ident.scaling import scale_to_residues
+from ident.virtual_test import TestSystem
+
+
+@pytest.fixture(scope="module")
+def truth(data_dir):
+    beam = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
+    return calibrate_modes(beam, [376.0, 2330.0, 6536.0, 12919.0, 20753.0],
+                           [0.0178, 0.0041, 0.0038, 0.0022, 0.0023])
+
+
+def _rescaled(model, s):
+    """The same eigendata with modal masses and stiffnesses multiplied by s (classical C)."""
+    w2, Phi = scipy.linalg.eigh(model.K, model.M)
+    Pinv = np.linalg.inv(Phi)
+    Cm = Phi.T @ model.C @ Phi
+    r = np.sqrt(s)
+    return model.replace(
+        M=Pinv.T @ (s[:, None] * Pinv), K=Pinv.T @ ((s * w2)[:, None] * Pinv),
+        C=Pinv.T @ (r[:, None] * Cm * r[None, :]) @ Pinv,
+    )
+
+
+def test_scaling_recovers_the_true_input_matrix(truth):
+    modes = TestSystem.from_model(truth).modes()  # exact residues at the actuators
+    wrong = _rescaled(truth, np.array([1.3, 0.7, 2.0, 1.1, 0.5]))
+    lam_wrong = np.sort_complex(np.linalg.eigvals(wrong.state_space()[0]))
+    lam_true = np.sort_complex(np.linalg.eigvals(truth.state_space()[0]))
+    assert np.allclose(lam_wrong, lam_true, rtol=1e-10)  # eigendata cannot tell them apart
+    _, B_wrong, _ = wrong.state_space()
+    _, B_true, _ = truth.state_space()
+    assert np.linalg.norm(B_wrong - B_true) > 0.1 * np.linalg.norm(B_true)
+    result = scale_to_residues(wrong, modes)
+    _, B, _ = result.model.state_space()
+    # exact residues and classical damping: the scaling is exact to rounding (~1e-10 through
+    # the eigen-decompositions of a model whose stiffness spans 1e8 to 1e10)
+    assert np.allclose(B, B_true, rtol=1e-8, atol=1e-8 * np.abs(B_true).max())
+    assert np.allclose(result.factors, [1 / 1.3, 1 / 0.7, 0.5, 1 / 1.1, 2.0], rtol=1e-8)
+    assert (result.table["residue misfit after [-]"] < 1e-8).all()
+    lam = np.sort_complex(np.linalg.eigvals(result.model.state_space()[0]))
+    assert np.allclose(lam, lam_true, rtol=1e-10)
+
+
+def test_scaling_needs_actuator_residues(truth):
+    modes = TestSystem.from_model(truth).modes()
+    with pytest.raises(ValueError, match="carry no participation factors"):
+        scale_to_residues(truth, modes.__class__(lam=modes.lam, phi=modes.phi,
+                                                 dof_labels=modes.dof_labels))
+    hammer = TestSystem.from_model(truth, force_at=["tip"], actuators=False).modes()
+    with pytest.raises(ValueError, match="reference 'tip' is not an actuator"):
+        scale_to_residues(truth, hammer)
