@@ -240,3 +240,23 @@ def test_bad_input(kwargs, match):
 def test_bad_dt():
     with pytest.raises(ValueError, match="dt must be a positive number"):
         lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=0.0)
+
+
+def test_time_histories_static_and_lqg(data_dir):
+    from design.simulation import initial_response, pluck_state
+    from ident import build_model, load_description
+
+    beam = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
+    x0 = pluck_state(beam, deflection=1e-3)
+    Z = beam.recovery_outputs(quantity="velocity")[[beam.recovery_labels.index("tip")]]
+    ref = initial_response(A, B, C, GA, x0, duration=0.05, dt=1e-5, Z=Z)
+    same = compensator_response(A, B, C, GA, x0, duration=0.05, dt=1e-5, Z=Z)
+    # the static gain as a compensator is the same loop, sampled the same way
+    assert np.max(np.abs(same.z - ref.z)) <= 1e-12 * np.max(np.abs(ref.z))
+    assert np.max(np.abs(same.u - ref.u)) <= 1e-12 * np.max(np.abs(ref.u))
+    d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    resp = compensator_response(A, B, C, d, x0, duration=0.05, dt=1e-5, Z=Z)
+    # u = -K x_hat with x_hat(0) = 0: no voltage at t = 0, then the estimate catches up
+    assert np.all(resp.u[0] == 0) and np.max(np.abs(resp.u)) > 0
+    tip = np.abs(resp.z[:, 0])
+    assert tip[-500:].max() < 0.3 * tip[:500].max()
