@@ -269,11 +269,15 @@ class StructuralModel:
         pathlib.Path
             The path written.
         """
+        atomic_write_bytes(path, self.to_bytes())
+        return Path(path)
+
+    def to_bytes(self) -> bytes:
+        """The model file's content (what :meth:`save` writes)."""
         buf = io.BytesIO()
         meta = np.array(json.dumps(self._meta(), sort_keys=True))
         np.savez(buf, meta=meta, **{k: getattr(self, k) for k in _ARRAYS})
-        atomic_write_bytes(path, buf.getvalue())
-        return Path(path)
+        return buf.getvalue()
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> StructuralModel:
