@@ -378,20 +378,7 @@ def spillover(
             0 <= n_designed <= n_plant_modes):
         raise ValueError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
                          f"{n_designed!r}")
-    # the reference modes are numbered by frequency over plant and compensator together: tell
-    # them apart by which block their eigenvalues belong to
-    lam_ref = np.linalg.eigvals(loop.reference[:loop.n_plant, :loop.n_plant])
-    plant_omega = np.sort(np.abs(lam_ref[lam_ref.imag >= 0]))
-    role = []
-    for w in pairing.omega_ref:
-        i = int(np.argmin(np.abs(plant_omega - w))) if plant_omega.size else -1
-        is_plant = plant_omega.size and abs(plant_omega[i] - w) <= 1e-9 * max(w, 1.0)
-        if is_plant and i < n_designed:
-            role.append("designed")
-        elif is_plant:
-            role.append("spillover")
-        else:
-            role.append("compensator")
+    role = _roles(pairing, A, full_comp, n_designed)
     role_arr = np.array(role)
     zeta = pairing.zeta
 
@@ -410,6 +397,42 @@ def spillover(
         design_stable=design_stable, gain_margin=gm, loop=loop, sensor_map=s_map,
         actuator_map=a_map,
     )
+
+
+def _roles(pairing, A: np.ndarray, comp: Compensator, n_designed: int) -> list[str]:
+    """Tell plant modes (designed: the lowest ``n_designed``; spillover: the rest) from modes
+    of the compensator's own states, for the reference modes of a closed loop.
+
+    Each reference mode's eigenvalue is rebuilt from its frequency and damping ratio and
+    matched to the nearest eigenvalue of the plant ``A`` or of the compensator ``A_k``,
+    compared as transition factors ``exp(lam dt)`` for a discrete loop (whose reported
+    frequencies alias above ``pi / dt``). Plant modes are ranked by their continuous frequency.
+    """
+    w, z = pairing.omega_ref, pairing.zeta_ref
+    rep = np.where(np.abs(z) < 1, -z * w + 1j * w * np.sqrt(np.maximum(0.0, 1 - z * z)),
+                   -z * w)
+    # all eigenvalues, both members of a pair: an aliased pair swaps the sign of Im(log z)
+    lam_p = np.linalg.eigvals(A)
+    reps = np.sort(np.abs(lam_p[lam_p.imag >= 0]))
+    rank = np.array([int(np.argmin(np.abs(reps - abs(v)))) for v in lam_p])
+    lam_k = np.linalg.eigvals(comp.A) if comp.n_states else np.zeros(0, dtype=complex)
+    if comp.dt is not None:
+        def as_z(x):
+            return np.exp(x * comp.dt)
+
+        plant_z, comp_z, rep_z = as_z(lam_p), lam_k, as_z(rep)
+    else:
+        plant_z, comp_z, rep_z = lam_p, lam_k, rep
+    role = []
+    for r in rep_z:
+        dp = np.min(np.abs(plant_z - r)) if plant_z.size else np.inf
+        dk = np.min(np.abs(comp_z - r)) if comp_z.size else np.inf
+        if dp <= dk:
+            i = int(np.argmin(np.abs(plant_z - r)))
+            role.append("designed" if rank[i] < n_designed else "spillover")
+        else:
+            role.append("compensator")
+    return role
 
 
 def spillover_table(result: SpilloverResult, *, n_modes: int | None = None) -> pd.DataFrame:

@@ -708,7 +708,10 @@ def _evaluate_chunk(sweep: Sweep, chunk: list[tuple[int, dict[str, float]]]) -> 
     rows = []
     for index, params in chunk:
         t0 = time.perf_counter()
-        result = sweep.evaluate(params)
+        try:
+            result = sweep.evaluate(params)
+        except (ValueError, np.linalg.LinAlgError) as exc:  # one bad design: record, go on
+            result = {"status": "failed", "message": f"{type(exc).__name__}: {exc}"}
         rows.append({"point": index, **params, **result,
                      "elapsed [s]": time.perf_counter() - t0})
     return rows

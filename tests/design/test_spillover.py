@@ -133,3 +133,24 @@ def test_spillover_figure(models):
     assert [ln.get_label() for ln in lines] == [
         "open loop", "closed loop, designed", "closed loop, spillover"]
     assert len(lines[1].get_xdata()) == 5 and len(lines[2].get_xdata()) == 15
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_lqg_compensator_modes_are_told_apart(models, discrete):
+    """An observer-based compensator designed on the reduced model adds its own modes; with a
+    discrete one (20 kHz) the high FE modes alias in frequency, and still every full-model mode
+    is classed by its continuous rank."""
+    from design.lqg import lqg, lqg_discrete
+
+    reduced, full = models
+    A, B, C = reduced.state_space()
+    kwargs = {"W": np.diag([0.0] * 5 + [1.0] * 5), "V": 1e-6 * np.eye(2)}
+    design = (lqg_discrete(A, B, C, EX.Q["a"], EX.R, dt=5e-5, **kwargs) if discrete
+              else lqg(A, B, C, EX.Q["a"], EX.R, **kwargs))
+    res = spillover(reduced, full, design, margins=False)
+    roles = np.array(res.role)
+    lam_k = np.linalg.eigvals(design.compensator.A)
+    assert (roles == "designed").sum() == 5
+    assert (roles == "spillover").sum() == 75
+    assert (roles == "compensator").sum() == int(np.sum(lam_k.imag >= 0))
+    assert res.design_stable
