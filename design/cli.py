@@ -70,6 +70,38 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    "data/design/paper_cases.toml)")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.set_defaults(func=_design)
+    _add_run_command(subparsers)
+
+
+def _add_run_command(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="the whole workflow: recording -> identified model -> gains, tables, figures",
+        description="Identify the beam from a modal test recording (piezo identify), design "
+        "the gains of every case of the design file on the identified model (piezo design) and "
+        "write the identified model, reports, damping tables (Table 6 beside the regenerated "
+        "one), time histories and figures into one folder.",
+    )
+    p.add_argument("recording", type=Path, help="MCAP recording of the modal test")
+    ident.cli.add_identification_arguments(p)
+    p.add_argument("--design", type=Path, default=None,
+                   help="design file (TOML; default: the paper's cases)")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .workflow import run_workflow, write_workflow
+
+    result = run_workflow(args.recording, args.beam, design=args.design, bands=args.band,
+                          fmin=args.fmin, fmax=args.fmax)
+    written = write_workflow(result, args.out)
+    tables = {"identification": result.identification.tables.modes}
+    if result.table6 is not None:
+        tables["table6"] = result.table6
+    _print_tables(tables)
+    print(f"\nwrote {len(written)} files to {args.out}")
+    return 0
 
 
 def _design(args: argparse.Namespace) -> int:

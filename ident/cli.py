@@ -8,6 +8,7 @@ stderr and a non-zero exit status. Outputs are written atomically, only once the
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 __all__ = ["add_commands"]
 
@@ -16,6 +17,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     """Register the ident subcommands on ``piezo``'s subparsers."""
     _add_beam_commands(subparsers)
     _add_recording_commands(subparsers)
+    _add_identification_commands(subparsers)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,4 +416,52 @@ def _cmd_repair(args: argparse.Namespace) -> int:
     for a in report.attachments:
         print(f"  attachment {a} recovered")
     print(f"wrote {report.output}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification (piezo identify)
+# ---------------------------------------------------------------------------------------------
+def add_identification_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``piezo identify`` and ``piezo run``: the beam and the bands."""
+    p.add_argument("--beam", required=True, type=Path,
+                   help="beam description (TOML), the a-priori model")
+    p.add_argument("--band", nargs=2, type=float, action="append", metavar=("FMIN", "FMAX"),
+                   help="extraction band in Hz; repeat for several bands (default: one band, "
+                   "--fmin..--fmax)")
+    p.add_argument("--fmin", type=float, default=None, help="lowest frequency, Hz")
+    p.add_argument("--fmax", type=float, default=None, help="highest frequency, Hz")
+
+
+def _add_identification_commands(subparsers: argparse._SubParsersAction) -> None:
+    """``piezo identify``."""
+    p = subparsers.add_parser(
+        "identify",
+        help="equation-error identification of M, C, K from a recording and a beam description",
+        description="Extract modes from the recording's FRFs, update the a-priori beam model by "
+        "the equation-error method and scale it to the measured actuator residues; write the "
+        "identified model file and a report.",
+    )
+    p.add_argument("recording", type=Path, help="MCAP recording of the modal test")
+    add_identification_arguments(p)
+    p.add_argument("-o", "--output", required=True, type=Path, help="identified model file")
+    p.add_argument("--report", type=Path, default=None,
+                   help="identification report (Markdown; default: beside the model)")
+    p.set_defaults(func=_cmd_identify)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from .atomic import atomic_write_bytes, atomic_write_text
+    from .identification import identification_report, identify
+
+    result = identify(args.recording, args.beam, bands=args.band, fmin=args.fmin,
+                      fmax=args.fmax)
+    report = identification_report(result)
+    data = result.model.to_bytes()
+    report_path = args.report or args.output.with_suffix(".md")
+    atomic_write_bytes(args.output, data)
+    atomic_write_text(report_path, report)
+    print(result.tables.modes[["f measured [Hz]", "f identified [Hz]", "zeta measured [-]",
+                               "zeta identified [-]", "MAC identified [-]"]].to_string())
+    print(f"wrote {args.output} and {report_path}")
     return 0

@@ -712,6 +712,14 @@ class _PreviewWriter:
             self._publish(self._carry[None])
 
 
+def _creation_time() -> str:
+    """Now, or ``SOURCE_DATE_EPOCH`` when set (reproducible builds: the same inputs give the
+    same file, bit for bit)."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    when = datetime.fromtimestamp(int(epoch), UTC) if epoch else datetime.now(UTC)
+    return when.isoformat(timespec="seconds")
+
+
 class RecordingWriter:
     """Write a recording (streaming, atomic: a temporary file renamed over ``path`` on close).
 
@@ -783,7 +791,7 @@ class RecordingWriter:
             self._metadata("piezo.recording", {
                 "profile": PROFILE, "version": PROFILE_VERSION,
                 "log_time_offset_ns": str(self.log_time_offset_ns),
-                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                "created": _creation_time(),
                 "provenance": json.dumps(_freeze_json(dict(provenance or {}), "provenance")),
             })
             self._metadata("piezo.setup", {"json": json.dumps(setup.to_dict())})

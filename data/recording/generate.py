@@ -16,12 +16,14 @@
    the seven accelerometers' velocities, 40 dB SNR on every channel, anti-alias filter, 24-bit
    ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it).
 
-The same seed gives the same files, bit for bit.
+The same seed gives the same files, bit for bit (the recording's creation time is fixed to the
+data set's date through ``SOURCE_DATE_EPOCH``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -35,6 +37,7 @@ from ident.virtual_test import simulate_test
 HERE = Path(__file__).resolve().parent
 TABLE6_OMEGA = (375.98, 2330.2, 6535.8, 12919.0, 20753.0)  # rad/s, Table 6, no control
 TABLE6_ZETA = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)
+SOURCE_DATE_EPOCH = 1797120000  # 2026-12-13T00:00:00Z
 ACCELEROMETERS = tuple(f"acc{i}" for i in range(1, 8))
 TEST = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
         "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
@@ -58,6 +61,8 @@ def main(argv=None) -> int:
     parser.add_argument("--snr-db", type=float, default=40.0)
     parser.add_argument("--out", type=Path, default=HERE)
     args = parser.parse_args(argv)
+    # the recording's creation time is the data set's date, so the files are reproducible
+    os.environ["SOURCE_DATE_EPOCH"] = str(SOURCE_DATE_EPOCH)
     truth = truth_model()
     truth.save(args.out / "truth_model.npz")
     sim = simulate_test(truth, snr_db=args.snr_db, seed=args.seed,
