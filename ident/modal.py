@@ -56,6 +56,7 @@ __all__ = [
     "METHODS",
     "STATUS_LABELS",
     "ModalResult",
+    "PoleCluster",
     "SelectionCriteria",
     "StabilizationDiagram",
     "era",
@@ -534,7 +535,23 @@ def _diagram(
 
 
 @dataclass(frozen=True)
-class _Cluster:
+class PoleCluster:
+    """A mode found by :func:`select_poles`: a cluster of stable poles over model orders.
+
+    Attributes
+    ----------
+    lam : complex
+        Selected pole [1/s] (median frequency and damping of the upper half of the orders).
+    vector : ndarray
+        Participation vector (LSCF) or mode shape (ERA) of the member nearest the selection.
+    n_stable : int
+        Members of the cluster.
+    f_scatter, zeta_scatter : float
+        Relative standard deviation of the members' frequency and damping ratio.
+    mac_consistency : float
+        Smallest MAC of a member's vector with the selected one.
+    """
+
     lam: complex
     vector: np.ndarray
     n_stable: int
@@ -543,14 +560,13 @@ class _Cluster:
     mac_consistency: float
 
 
-def select_poles(diagram: StabilizationDiagram) -> list[_Cluster]:
+def select_poles(diagram: StabilizationDiagram) -> list[PoleCluster]:
     """Group the fully stable poles of a diagram into modes (see :class:`SelectionCriteria`).
 
     Returns
     -------
-    list
-        One entry per mode, sorted by frequency, with fields ``lam`` (complex, 1/s), ``vector``,
-        ``n_stable``, ``f_scatter``, ``zeta_scatter`` and ``mac_consistency``.
+    list of PoleCluster
+        One entry per mode, sorted by frequency.
     """
     c = diagram.criteria
     members: list[tuple[float, int, complex, np.ndarray]] = []
@@ -575,7 +591,7 @@ def select_poles(diagram: StabilizationDiagram) -> list[_Cluster]:
         else:
             clusters.append([m])
     need = c.stable_count(len(diagram.orders))
-    out: list[_Cluster] = []
+    out: list[PoleCluster] = []
     for cl in clusters:
         if len(cl) < need:
             continue
@@ -590,7 +606,7 @@ def select_poles(diagram: StabilizationDiagram) -> list[_Cluster]:
         ref = min(upper, key=lambda m: abs(m[0] - f_sel))[3]
         macs = [mac(m[3], ref)[0, 0] for m in cl]
         out.append(
-            _Cluster(
+            PoleCluster(
                 lam=lam, vector=ref, n_stable=len(cl),
                 f_scatter=float(np.std(f_all) / np.mean(f_all)),
                 zeta_scatter=float(np.std(z_all) / np.mean(z_all)),
