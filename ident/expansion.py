@@ -288,6 +288,13 @@ def coordinates_from_outputs(
                 f"a sensor {model.sensor_labels} of the model"
             )
     W = np.asarray(rows, dtype=float)
+    scale = np.linalg.norm(W, axis=1)
+    fixed = [labels[i] for i in np.flatnonzero(scale == 0)]
+    if fixed:
+        raise ValueError(
+            f"measured DOFs {fixed} do not move in the model (their recovery rows are zero: "
+            "a support there?); the beam description does not match the test"
+        )
     s = np.linalg.svd(W, compute_uv=False)
     rank = int(np.sum(s > rcond * s[0])) if s.size else 0
     if rank < model.n_dof:
@@ -296,6 +303,5 @@ def coordinates_from_outputs(
             f"{model.n_dof} coordinates; measure more DOFs"
         )
     # each equation scaled by its row norm: channels in V and in m/s weigh alike
-    scale = np.linalg.norm(W, axis=1)
     q = np.linalg.lstsq(W / scale[:, None], phi_m / scale[:, None], rcond=rcond)[0]
     return q / q[np.argmax(np.abs(q), axis=0), np.arange(q.shape[1])]

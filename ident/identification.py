@@ -215,10 +215,13 @@ def identify(
         use = [c for c, d in zip(responses, dofs, strict=True)
                if d in known and (response_dofs is None or d in response_dofs)]
         if len(use) < a_priori.n_dof:
+            everything = set(a_priori.recovery_labels) | set(a_priori.sensor_labels)
             raise ValueError(
-                f"{rec_path.name}: its response DOFs {dofs} match only {len(use)} DOFs of the "
-                f"beam description {beam_path.name} (unknown: {sorted(set(dofs) - known)}); "
-                f"the model needs at least {a_priori.n_dof}"
+                f"{rec_path.name}: its response DOFs match only {len(use)} measured DOFs of the "
+                f"beam description {beam_path.name} (not in it: "
+                f"{sorted(set(dofs) - everything)}; piezo sensors "
+                f"{'used' if sensors else 'not used'}); the model needs at least "
+                f"{a_priori.n_dof}"
             )
         frf = frf_from_recording(rec, group=g.name, responses=use)
     spans = list(bands) if bands else [(fmin, fmax)]

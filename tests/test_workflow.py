@@ -1,0 +1,151 @@
+"""The whole workflow on the shipped recording (issue 5 acceptance), against its truth model.
+
+data/recording/truth_model.npz is the as-built truth the recording was simulated from (see
+data/recording/README.md); the workflow itself never reads it.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from design.analysis import modal_properties
+from design.output_feedback import optimal_output_feedback
+from design.paper import load_paper_example
+from design.workflow import run_workflow, write_workflow
+from ident import StructuralModel
+from ident.identification import identify
+
+BANDS = [(10.0, 150.0), (150.0, 3900.0)]
+
+
+@pytest.fixture(scope="module")
+def shipped(data_dir):
+    rec = data_dir / "recording" / "paper_beam_test.mcap"
+    beam = data_dir / "beam" / "paper_beam.toml"
+    truth = StructuralModel.load(data_dir / "recording" / "truth_model.npz")
+    return rec, beam, truth
+
+
+@pytest.fixture(scope="module")
+def workflow(shipped):
+    rec, beam, _ = shipped
+    return run_workflow(rec, beam, bands=BANDS)
+
+
+def test_identified_modes_match_the_truth(shipped, workflow):
+    _, _, truth = shipped
+    identified = modal_properties(workflow.identification.model.state_space()[0])
+    true = modal_properties(truth.state_space()[0])
+    f_err = identified["omega [rad/s]"] / true["omega [rad/s]"] - 1
+    z_err = identified["zeta [-]"] / true["zeta [-]"] - 1
+    # acceptance: 0.1 % and 10 % (measured on this recording: 4e-4 and 0.2 %)
+    assert np.abs(f_err).max() < 1e-3
+    assert np.abs(z_err).max() < 0.10
+
+
+def test_gain_designed_on_the_identified_model_works_on_the_truth(shipped, workflow):
+    _, _, truth = shipped
+    ex = load_paper_example()
+    At, Bt, Ct = truth.state_space()
+    G_truth = optimal_output_feedback(At, Bt, Ct, ex.Q["a"], ex.R, ex.X0).G
+    G_ident = workflow.study.results["Q(a)"].G
+    on_truth = modal_properties(At - Bt @ G_ident @ Ct)
+    reference = modal_properties(At - Bt @ G_truth @ Ct)
+    f_err = on_truth["omega [rad/s]"] / reference["omega [rad/s]"] - 1
+    z_err = on_truth["zeta [-]"] / reference["zeta [-]"] - 1
+    # acceptance: 1 % and 10 % (measured: 2e-8 and 1.1 %)
+    assert np.abs(f_err).max() < 0.01
+    assert np.abs(z_err).max() < 0.10
+
+
+def test_modal_scaling_is_what_makes_the_design_transfer(shipped):
+    """Without the residue scaling the identified B is far off: eigendata do not fix it."""
+    rec, beam, truth = shipped
+    unscaled = identify(rec, beam, bands=BANDS, scale="none").model
+    scaled = identify(rec, beam, bands=BANDS).model
+    B_true = truth.state_space()[1]
+    err = [np.linalg.norm(m.state_space()[1] - B_true) / np.linalg.norm(B_true)
+           for m in (unscaled, scaled)]
+    assert err[0] > 0.3 and err[1] < 0.02  # measured: 0.54 and 0.008
+
+
+def test_report_shows_table6_beside_the_regenerated(workflow, tmp_path):
+    table6 = workflow.table6
+    assert table6 is not None and len(table6) == 5
+    assert "no control omega [rad/s] paper" in table6.columns
+    # the no-control modes of the identified model are Table 6's (the truth was calibrated to
+    # them): within 0.1 % in frequency and 10 % in damping of the printed values
+    assert (table6["no control omega [rad/s] rel. diff [-]"].abs() < 1e-3).all()
+    assert (table6["no control zeta [-] rel. diff [-]"].abs() < 0.1).all()
+    written = {p.name for p in write_workflow(workflow, tmp_path / "out")}
+    assert {"identified_model.npz", "identification.md", "report.md", "table6.csv",
+            "damping.csv", "gains.csv", "tip_velocity.png", "run.json"} <= written
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Table 6 of the paper beside the regenerated one" in report
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert len(record["inputs"]["recording"]["sha256"]) == 64
+    model = StructuralModel.load(tmp_path / "out" / "identified_model.npz")
+    assert model.equals(workflow.identification.model)
+
+
+def test_same_inputs_same_outputs(shipped, workflow):
+    rec, beam, _ = shipped
+    again = run_workflow(rec, beam, bands=BANDS)
+    assert again.identification.model.to_bytes() == workflow.identification.model.to_bytes()
+
+
+def test_piezo_run_cli(shipped, tmp_path):
+    rec, beam, _ = shipped
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--band", "10",
+         "150", "--band", "150", "3900", "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "table6" in proc.stdout
+    assert pd.read_csv(out / "table6.csv").shape[0] == 5
+
+
+@pytest.mark.parametrize(
+    ("case", "match"),
+    [
+        ("no-accelerometers", r"match only 0 measured DOFs of the beam description"),
+        ("missing", "does not exist"),
+        ("pinned", r"measured DOFs \['acc7'\] do not move in the model"),
+    ],
+)
+def test_bad_inputs_are_one_line_and_write_nothing(shipped, tmp_path, case, match):
+    rec, beam, _ = shipped
+    if case == "no-accelerometers":
+        # a beam description that does not know the measured DOFs (no measurement points)
+        text = beam.read_text()
+        cut = text.index("[[measurement_points]]")
+        beam = tmp_path / "beam.toml"
+        beam.write_text(text[:cut] + text[text.index("[model]"):])
+    elif case == "missing":
+        rec = tmp_path / "none.mcap"
+    else:
+        # the wrong boundary conditions: the tip accelerometer sits on a support
+        text = beam.read_text().replace('[boundary.left]\ntype = "clamped"',
+                                        '[boundary.left]\ntype = "pinned"')
+        text = text.replace('[boundary.right]\ntype = "free"', '[boundary.right]\ntype = "pinned"')
+        beam = tmp_path / "pinned.toml"
+        beam.write_text(text)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--band", "10",
+         "150", "--band", "150", "3900", "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("piezo: error:"), proc.stderr
+    assert pd.Series(lines).str.contains(match).any(), lines
+    assert not out.exists()
