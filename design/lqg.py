@@ -36,9 +36,9 @@ Every Riccati equation is solved in coordinates ``x = D x~`` balanced by powers 
 (``scipy.linalg.matrix_balance``; the paper's ``A`` mixes rotations and their rates, rows 1e8
 apart), which is exact and keeps the solutions accurate.
 
-Closed-loop modes are matched to the open-loop modes by their eigenvectors (:func:`pair_modes`), not
-by rank in frequency: an LQG can make a pair overdamped, and rank matching then shifts every mode
-above it.
+Closed-loop modes are matched to the open-loop modes by their eigenvectors (:func:`match_modes`),
+not by rank in frequency: an LQG can make a pair overdamped, and rank matching then shifts every
+mode above it.
 
 Damping floor (an addition, not in the paper): with ``zeta_min`` the state weight becomes
 ``Q + sum_k beta_k Q_k`` with ``Q_k`` the squared modal amplitude of open-loop mode ``k``
@@ -83,7 +83,7 @@ __all__ = [
     "DiscreteLQGDesign",
     "KalmanRun",
     "LQGDesign",
-    "ModePairing",
+    "ModeMatch",
     "RiccatiSolution",
     "closed_loop",
     "compensator_response",
@@ -92,7 +92,7 @@ __all__ = [
     "lqg",
     "lqg_damping_table",
     "lqg_discrete",
-    "pair_modes",
+    "match_modes",
     "run_kalman_filter",
     "zoh",
 ]
@@ -195,10 +195,10 @@ def discrete_noise(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------
-# Mode pairing
+# Mode match
 # ------------------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class ModePairing:
+class ModeMatch:
     """Closed-loop eigenvalues matched to the modes of a reference (open-loop) matrix.
 
     Attributes
@@ -258,9 +258,9 @@ def _mode_numbers(lam: np.ndarray) -> np.ndarray:
     return number
 
 
-def pair_modes(
+def match_modes(
     A_ref: np.ndarray, A_cl: np.ndarray, *, dt: float | None = None
-) -> ModePairing:
+) -> ModeMatch:
     """Match the eigenvalues of ``A_cl`` to the modes of ``A_ref`` by eigenvector participation.
 
     Each closed-loop eigenvector ``v_j`` is expressed in the reference eigenvectors,
@@ -282,7 +282,7 @@ def pair_modes(
 
     Returns
     -------
-    ModePairing
+    ModeMatch
     """
     A_ref = _square(A_ref, "A_ref")
     A_cl = as_float_array(A_cl, "A_cl", shape=A_ref.shape)
@@ -334,7 +334,7 @@ def pair_modes(
         lam_mode[mode - 1] = complex(lam_w.real, abs(lam_w.imag))
         omega[mode - 1] = abs(lam_w)
         zeta[mode - 1] = z_c[worst]
-    return ModePairing(
+    return ModeMatch(
         lam_ref=lam_r, lam=lam_c, mode=mode_c, mode_of_ref=number, omega_ref=omega_ref,
         zeta_ref=zeta_ref, omega=omega, zeta=zeta, lam_mode=lam_mode,
     )
@@ -364,7 +364,7 @@ class RiccatiSolution:
         ``beta_k`` of the damping floor per open-loop mode (zeros without a floor).
     zeta : (k,) ndarray
         Damping ratio of each open-loop mode in the closed loop ``A - B K`` (eigenvector
-        pairing, :func:`pair_modes`).
+        match, :func:`match_modes`).
     """
 
     P: np.ndarray
@@ -458,7 +458,7 @@ def continuous_riccati(
     n_modes = int(_mode_numbers(np.linalg.eigvals(A)).max(initial=0))
     if zeta_min is None:
         P, K, residual = _care(A, B, Q, R)
-        zeta = pair_modes(A, A - B @ K).zeta
+        zeta = match_modes(A, A - B @ K).zeta
         return RiccatiSolution(P=P, K=K, Q=Q, residual=residual,
                                floor_weights=np.zeros(n_modes), zeta=zeta)
     target = as_float_array(zeta_min, "zeta_min", shape=(n_modes,))
@@ -470,7 +470,7 @@ def continuous_riccati(
         Qf = Q + sum(b * W for b, W in zip(beta, Qk, strict=True) if b > 0)
         Qf = 0.5 * (Qf + Qf.T)
         P, K, residual = _care(A, B, Qf, R)
-        zeta = pair_modes(A, A - B @ K).zeta
+        zeta = match_modes(A, A - B @ K).zeta
         # 1e-9: the damping ratios come from eigenvalues accurate to about that relative level
         short = ~np.isnan(target) & (zeta < target - 1e-9)
         if not short.any():
@@ -619,9 +619,9 @@ class ClosedLoop:
         lam = np.linalg.eigvals(self.A)
         return bool(np.max(lam.real) < 0) if self.dt is None else bool(np.max(np.abs(lam)) < 1)
 
-    def pairing(self) -> ModePairing:
+    def match(self) -> ModeMatch:
         """Closed-loop eigenvalues matched to the modes of the opened loop."""
-        return pair_modes(self.reference, self.A, dt=self.dt)
+        return match_modes(self.reference, self.A, dt=self.dt)
 
 
 def closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, controller) -> ClosedLoop:
@@ -1110,15 +1110,15 @@ def compensator_response(
     )
 
 
-def _case_modes(A, B, C, case) -> dict[str, ModePairing]:
+def _case_modes(A, B, C, case) -> dict[str, ModeMatch]:
     if isinstance(case, LQGDesign):
-        return {"regulator": pair_modes(A, A - B @ case.K), "estimator": pair_modes(
+        return {"regulator": match_modes(A, A - B @ case.K), "estimator": match_modes(
             A, A - case.L @ C)}
     if isinstance(case, DiscreteLQGDesign):
-        return {"regulator": pair_modes(case.Ad, case.regulator_matrix(), dt=case.dt),
-                "estimator": pair_modes(case.Ad, case.estimator_matrix(), dt=case.dt)}
+        return {"regulator": match_modes(case.Ad, case.regulator_matrix(), dt=case.dt),
+                "estimator": match_modes(case.Ad, case.estimator_matrix(), dt=case.dt)}
     G = as_float_array(case, "G", shape=(B.shape[1], C.shape[0]))
-    return {"": pair_modes(A, A - B @ G @ C)}
+    return {"": match_modes(A, A - B @ G @ C)}
 
 
 def lqg_damping_table(
@@ -1131,9 +1131,12 @@ def lqg_damping_table(
 ) -> pd.DataFrame:
     """Frequency and damping of each open-loop mode with static gains and LQG compensators.
 
-    Closed-loop modes are matched to the open-loop modes by eigenvector (:func:`pair_modes`);
+    Closed-loop modes are matched to the open-loop modes by eigenvector (:func:`match_modes`);
     for an LQG both its regulator modes (``A - BK``) and its estimator modes (``A - LC``, or the
-    discrete ``Ad (I - MC)``) are listed -- together they are every mode of its closed loop.
+    discrete ``Ad (I - MC)``) are listed -- together they are every mode of its closed loop. The
+    estimator modes are matched with the eigenvectors of ``A``; the estimator's damping floor
+    works on the dual problem ``(A^T, C^T)`` and its eigenvectors, which for a strongly
+    non-normal loop can pair some modes differently (``LQGDesign.estimator.zeta``).
 
     Parameters
     ----------
@@ -1156,16 +1159,16 @@ def lqg_damping_table(
     parts: dict[str, pd.DataFrame] = {}
     ref = None
     for name, case in cases.items():
-        for part, pairing in _case_modes(A, B, C, case).items():
-            ref = pairing
+        for part, match in _case_modes(A, B, C, case).items():
+            ref = match
             label = f"{name} {part}".strip()
             parts[label] = pd.DataFrame(
-                {"omega [rad/s]": pairing.omega, "zeta [-]": pairing.zeta},
-                index=pd.RangeIndex(1, pairing.n_modes + 1, name="mode"),
+                {"omega [rad/s]": match.omega, "zeta [-]": match.zeta},
+                index=pd.RangeIndex(1, match.n_modes + 1, name="mode"),
             )
     if open_loop is not None:
         if ref is None:
-            ref = pair_modes(A, A)
+            ref = match_modes(A, A)
         parts = {open_loop: pd.DataFrame(
             {"omega [rad/s]": ref.omega_ref, "zeta [-]": ref.zeta_ref},
             index=pd.RangeIndex(1, ref.n_modes + 1, name="mode"),

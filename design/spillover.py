@@ -17,7 +17,7 @@ closed-loop mode into
 - ``spillover``: the residual modes above them,
 - ``compensator``: modes of a dynamic compensator's own states.
 
-Modes are matched to the open-loop modes by their eigenvectors (:func:`design.lqg.pair_modes`).
+Modes are matched to the open-loop modes by their eigenvectors (:func:`design.lqg.match_modes`).
 The full model is first brought to its undamped modal coordinates ``q = Phi eta``
 (``Phi^T M Phi = I``): with states ``(Omega eta, eta')`` the state matrix has entries of the order
 of the frequencies only, which keeps the eigenvalues of an 80-DOF beam, whose highest FE mode is
@@ -370,7 +370,7 @@ def spillover(
     A, B, C, _ = modal_state_space(full_model)
     full_comp = comp.select(a_map, s_map, full_model.n_actuators, full_model.n_sensors)
     loop = closed_loop(A, B, C, full_comp)
-    pairing = loop.pairing()
+    match = loop.match()
     n_plant_modes = full_model.n_dof
     if n_designed is None:
         n_designed = design_model.n_dof
@@ -378,9 +378,9 @@ def spillover(
             0 <= n_designed <= n_plant_modes):
         raise ValueError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
                          f"{n_designed!r}")
-    role = _roles(pairing, A, full_comp, n_designed)
+    role = _roles(match, A, full_comp, n_designed)
     role_arr = np.array(role)
-    zeta = pairing.zeta
+    zeta = match.zeta
 
     def least(kind: str) -> float:
         sel = role_arr == kind
@@ -389,7 +389,7 @@ def spillover(
     gm = _gain_margin(A, B, C, full_comp, k_max=k_max, rtol=rtol) if margins else (
         math.nan, math.nan)
     return SpilloverResult(
-        omega_open=pairing.omega_ref, zeta_open=pairing.zeta_ref, omega=pairing.omega,
+        omega_open=match.omega_ref, zeta_open=match.zeta_ref, omega=match.omega,
         zeta=zeta, role=tuple(role), n_designed=n_designed, stable=loop.is_stable(),
         spectral_abscissa=loop.spectral_abscissa(), min_zeta_designed=least("designed"),
         min_zeta_spillover=least("spillover"),
@@ -399,7 +399,7 @@ def spillover(
     )
 
 
-def _roles(pairing, A: np.ndarray, comp: Compensator, n_designed: int) -> list[str]:
+def _roles(match, A: np.ndarray, comp: Compensator, n_designed: int) -> list[str]:
     """Tell plant modes (designed: the lowest ``n_designed``; spillover: the rest) from modes
     of the compensator's own states, for the reference modes of a closed loop.
 
@@ -408,7 +408,7 @@ def _roles(pairing, A: np.ndarray, comp: Compensator, n_designed: int) -> list[s
     compared as transition factors ``exp(lam dt)`` for a discrete loop (whose reported
     frequencies alias above ``pi / dt``). Plant modes are ranked by their continuous frequency.
     """
-    w, z = pairing.omega_ref, pairing.zeta_ref
+    w, z = match.omega_ref, match.zeta_ref
     rep = np.where(np.abs(z) < 1, -z * w + 1j * w * np.sqrt(np.maximum(0.0, 1 - z * z)),
                    -z * w)
     # all eigenvalues, both members of a pair: an aliased pair swaps the sign of Im(log z)

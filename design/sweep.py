@@ -70,7 +70,7 @@ from ident.description import BeamDescription, DescriptionError, parse_descripti
 from ident.provenance import provenance_record
 from ident.validation import as_float_array, check_choice
 
-from .lqg import pair_modes
+from .lqg import match_modes
 from .output_feedback import (
     METHODS,
     NoStabilizingGainError,
@@ -170,13 +170,13 @@ def _grid_points(grid: Sequence[tuple[str, tuple[float, ...]]]) -> list[dict[str
 # A design and its closed-loop modes, as one row
 # ------------------------------------------------------------------------------------------------
 def _modes_row(A, Acl, n_modes: int) -> dict[str, float]:
-    pairing = pair_modes(A, Acl)
-    row: dict[str, float] = {"spectral abscissa [1/s]": float(np.max(pairing.lam.real))}
+    match = match_modes(A, Acl)
+    row: dict[str, float] = {"spectral abscissa [1/s]": float(np.max(match.lam.real))}
     for k in range(n_modes):
-        have = k < pairing.n_modes
-        row[f"omega_{k + 1} [rad/s]"] = float(pairing.omega[k]) if have else math.nan
-        row[f"zeta_{k + 1} [-]"] = float(pairing.zeta[k]) if have else math.nan
-    row["min zeta [-]"] = float(np.min(pairing.zeta[:n_modes]))
+        have = k < match.n_modes
+        row[f"omega_{k + 1} [rad/s]"] = float(match.omega[k]) if have else math.nan
+        row[f"zeta_{k + 1} [-]"] = float(match.zeta[k]) if have else math.nan
+    row["min zeta [-]"] = float(np.min(match.zeta[:n_modes]))
     return row
 
 

@@ -18,7 +18,7 @@ from design.lqg import (
     lqg,
     lqg_damping_table,
     lqg_discrete,
-    pair_modes,
+    match_modes,
     run_kalman_filter,
     zoh,
 )
@@ -111,7 +111,7 @@ def test_lqg_alone_leaves_mode_5_less_damped_than_G_a():
     """Measured fact, kept as a test: the LQR of Q(a), R = I damps modes 1-4 far more than
     the static G(a), but mode 5 less (about 0.106 against 0.510): Q(a) hardly weights it."""
     d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
-    static = pair_modes(A, A - B @ GA @ C).zeta
+    static = match_modes(A, A - B @ GA @ C).zeta
     reg = d.regulator.zeta
     assert np.all(reg[:4] > static[:4])
     assert reg[4] < static[4]
@@ -119,7 +119,7 @@ def test_lqg_alone_leaves_mode_5_less_damped_than_G_a():
 
 
 def test_lqg_with_damping_floor_damps_every_mode_at_least_as_G_a():
-    static = pair_modes(A, A - B @ GA @ C).zeta
+    static = match_modes(A, A - B @ GA @ C).zeta
     d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW, zeta_min=static, zeta_min_estimator=static)
     # every mode of the closed loop is a regulator or an estimator mode (separation)
     assert np.all(d.regulator.zeta >= static - 1e-9)
@@ -138,6 +138,11 @@ def test_lqg_with_damping_floor_damps_every_mode_at_least_as_G_a():
     assert list(dict.fromkeys(table.columns.get_level_values(0))) == [
         "no control", "G(a)", "LQG regulator", "LQG estimator"]
     assert np.allclose(table[("G(a)", "zeta [-]")], static)
+    # the table matches the estimator modes with A's eigenvectors, the floor with those of A^T
+    # (the dual problem); the closed loop is non-normal, so the two can pair differently: both
+    # meet the floor
+    assert np.all(table[("LQG regulator", "zeta [-]")] >= static - 1e-9)
+    assert np.all(table[("LQG estimator", "zeta [-]")] >= static - 1e-9)
     # Table 6 "with control, G(a)" to the printed digits
     assert np.allclose(table[("G(a)", "zeta [-]")], [0.1098, 0.1607, 0.0402, 0.0208, 0.5096],
                        atol=5e-5)
@@ -210,15 +215,15 @@ def test_static_gain_as_compensator_matches_A_minus_BGC():
     assert comp.n_states == 0 and np.array_equal(comp.D, -GA)
 
 
-# ------------------------------------------------------------------------------ pairing
+# ------------------------------------------------------------------------------ match
 def test_pair_modes_identity_and_overdamped():
-    p = pair_modes(A, A)
+    p = match_modes(A, A)
     assert np.allclose(p.zeta, p.zeta_ref) and np.allclose(p.omega, p.omega_ref)
     # a mode made overdamped (two real eigenvalues) reports zeta = 1
     Am = np.array([[0.0, 1.0, 0, 0], [-1.0, -0.02, 0, 0], [0, 0, 0, 1.0], [0, 0, -100.0, -0.2]])
     Ac = Am.copy()
     Ac[3, 3] = -30.0  # zeta = 1.5: real eigenvalues
-    p = pair_modes(Am, Ac)
+    p = match_modes(Am, Ac)
     assert p.zeta[1] == 1.0 and p.zeta[0] == pytest.approx(0.01)
 
 
