@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .model import _freeze, _thaw
+from .model import freeze_mapping, thaw_mapping
 
 __all__ = [
     "BOUNDARY_TYPES",
@@ -375,7 +375,7 @@ class BeamDescription:
 
     def to_dict(self) -> dict[str, Any]:
         """An editable deep copy of the TOML mapping; change it and :func:`parse_description` it."""
-        return _thaw(self.raw)
+        return thaw_mapping(self.raw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -476,7 +476,7 @@ def parse_description(
         damping=damping,
         source=source,
         sha256=sha256,
-        raw=_freeze(mapping),
+        raw=freeze_mapping(mapping),
     )
 
 

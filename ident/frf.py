@@ -31,8 +31,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .model import _labels  # labels: given or numbered, n entries, unique
-from .validation import ShapeError, as_float_array, check_choice
+from .validation import ShapeError, as_float_array, check_choice, check_labels
 
 __all__ = [
     "ESTIMATORS",
@@ -118,15 +117,15 @@ class FRFData:
         object.__setattr__(self, "f", f)
         object.__setattr__(self, "H", H)
         object.__setattr__(self, "coherence", coh)
-        outputs = _labels(self.outputs, "outputs", l, "y")
-        inputs = _labels(self.inputs, "inputs", m, "x")
+        outputs = check_labels(self.outputs, "outputs", l, "y")
+        inputs = check_labels(self.inputs, "inputs", m, "x")
         object.__setattr__(self, "outputs", outputs)
         object.__setattr__(self, "inputs", inputs)
         object.__setattr__(
-            self, "output_dofs", _labels(self.output_dofs or outputs, "output_dofs", l, "")
+            self, "output_dofs", check_labels(self.output_dofs or outputs, "output_dofs", l, "")
         )
         object.__setattr__(
-            self, "input_dofs", _labels(self.input_dofs or inputs, "input_dofs", m, "")
+            self, "input_dofs", check_labels(self.input_dofs or inputs, "input_dofs", m, "")
         )
         for name, n in (("output_units", l), ("input_units", m)):
             units = tuple(str(u) for u in (getattr(self, name) or ("",) * n))

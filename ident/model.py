@@ -32,9 +32,16 @@ import numpy as np
 import scipy.linalg
 
 from .atomic import atomic_write_bytes
-from .validation import ShapeError, as_float_array, check_choice, check_symmetric
+from .validation import as_float_array, check_choice, check_labels, check_symmetric
 
-__all__ = ["MODEL_FORMAT", "MODEL_FORMAT_VERSION", "ModelFileError", "StructuralModel"]
+__all__ = [
+    "MODEL_FORMAT",
+    "MODEL_FORMAT_VERSION",
+    "ModelFileError",
+    "StructuralModel",
+    "freeze_mapping",
+    "thaw_mapping",
+]
 
 MODEL_FORMAT = "piezo-structural-model"
 MODEL_FORMAT_VERSION = 1
@@ -57,31 +64,22 @@ class ModelFileError(ValueError):
     """A model file cannot be read: not a model file, wrong version, or inconsistent content."""
 
 
-def _freeze(value: Any) -> Any:
+def freeze_mapping(value: Any) -> Any:
+    """A read-only copy of nested mappings and lists (MappingProxyType, tuples)."""
     if isinstance(value, Mapping):
-        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+        return MappingProxyType({k: freeze_mapping(v) for k, v in value.items()})
     if isinstance(value, list):
-        return tuple(_freeze(v) for v in value)
+        return tuple(freeze_mapping(v) for v in value)
     return value
 
 
-def _thaw(value: Any) -> Any:
+def thaw_mapping(value: Any) -> Any:
+    """Plain dicts and lists (JSON-serializable) from :func:`freeze_mapping`'s output."""
     if isinstance(value, Mapping):
-        return {k: _thaw(v) for k, v in value.items()}
+        return {k: thaw_mapping(v) for k, v in value.items()}
     if isinstance(value, tuple):
-        return [_thaw(v) for v in value]
+        return [thaw_mapping(v) for v in value]
     return value
-
-
-def _labels(value: Any, name: str, n: int, default_prefix: str) -> tuple[str, ...]:
-    if value is None:
-        return tuple(f"{default_prefix}{i + 1}" for i in range(n))
-    labels = tuple(str(v) for v in value)
-    if len(labels) != n:
-        raise ShapeError(f"{name} must have {n} entries, got {len(labels)}")
-    if len(set(labels)) != n:
-        raise ValueError(f"{name} must be unique, got {labels}")
-    return labels
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,27 +140,26 @@ class StructuralModel:
         for key, arr in values.items():
             arr.setflags(write=False)
             object.__setattr__(self, key, arr)
-        object.__setattr__(self, "dof_labels", _labels(self.dof_labels, "dof_labels", n, "q"))
+        object.__setattr__(self, "dof_labels", check_labels(self.dof_labels, "dof_labels", n, "q"))
         object.__setattr__(
             self,
             "recovery_labels",
-            _labels(self.recovery_labels, "recovery_labels", T.shape[0], "z"),
+            check_labels(self.recovery_labels, "recovery_labels", T.shape[0], "z"),
         )
-        object.__setattr__(
-            self, "sensor_labels", _labels(self.sensor_labels, "sensor_labels", K_s.shape[0], "s")
-        )
+        sensors = check_labels(self.sensor_labels, "sensor_labels", K_s.shape[0], "s")
+        object.__setattr__(self, "sensor_labels", sensors)
         object.__setattr__(
             self,
             "actuator_labels",
-            _labels(self.actuator_labels, "actuator_labels", K_D.shape[1], "a"),
+            check_labels(self.actuator_labels, "actuator_labels", K_D.shape[1], "a"),
         )
         units = {str(k): str(v) for k, v in dict(self.units).items()}
         object.__setattr__(self, "units", MappingProxyType(units))
         try:
-            json.dumps(_thaw(self.provenance))
+            json.dumps(thaw_mapping(self.provenance))
         except TypeError as exc:
             raise ValueError(f"provenance must be JSON-serializable: {exc}") from exc
-        object.__setattr__(self, "provenance", _freeze(dict(self.provenance)))
+        object.__setattr__(self, "provenance", freeze_mapping(dict(self.provenance)))
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -218,7 +215,7 @@ class StructuralModel:
 
     def provenance_dict(self) -> dict:
         """The provenance as plain (mutable, JSON-serializable) dicts and lists."""
-        return _thaw(self.provenance)
+        return thaw_mapping(self.provenance)
 
     def replace(self, **changes: Any) -> StructuralModel:
         """A copy with the given fields replaced (validated again)."""
@@ -227,7 +224,7 @@ class StructuralModel:
             "recovery": self.recovery, "dof_labels": self.dof_labels,
             "recovery_labels": self.recovery_labels, "sensor_labels": self.sensor_labels,
             "actuator_labels": self.actuator_labels, "units": dict(self.units),
-            "provenance": _thaw(self.provenance),
+            "provenance": thaw_mapping(self.provenance),
         }
         unknown = set(changes) - set(fields)
         if unknown:
@@ -258,7 +255,7 @@ class StructuralModel:
             "sensor_labels": list(self.sensor_labels),
             "actuator_labels": list(self.actuator_labels),
             "units": dict(self.units),
-            "provenance": _thaw(self.provenance),
+            "provenance": thaw_mapping(self.provenance),
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:

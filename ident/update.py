@@ -151,7 +151,7 @@ import scipy.sparse.linalg
 
 from .expansion import pair_modes
 from .modal import mac
-from .model import StructuralModel, _thaw
+from .model import StructuralModel, thaw_mapping
 from .reduction import normal_modes
 from .validation import (
     ShapeError,
@@ -1162,9 +1162,9 @@ def update_model(
     result = update_matrices(model0.M, model0.C, model0.K, lam, phi, **options)
     f_meas, z_meas = _f_zeta(result.lam)
     f_id, z_id = _f_zeta(result.lam_identified)
-    record = dict(_thaw(provenance or {}))
+    record = dict(thaw_mapping(provenance or {}))
     record["identification"] = {
-        **_thaw(result.options),
+        **thaw_mapping(result.options),
         "solver_used": result.solver,
         "converged": result.converged,
         "f_measured_Hz": f_meas.tolist(),
@@ -1174,6 +1174,6 @@ def update_model(
         "mac_identified": result.mac_identified.tolist(),
         "change": dict(result.change),
     }
-    record["a_priori"] = _thaw(model0.provenance)
+    record["a_priori"] = thaw_mapping(model0.provenance)
     model = model0.replace(M=result.M, C=result.C, K=result.K, provenance=record)
     return ModelUpdate(model=model, result=result)

@@ -16,6 +16,7 @@ __all__ = [
     "ShapeError",
     "as_float_array",
     "check_choice",
+    "check_labels",
     "check_positive_definite",
     "check_positive_semidefinite",
     "check_symmetric",
@@ -147,3 +148,15 @@ def check_choice(value: str, name: str, allowed: Sequence[str]) -> str:
         options = ", ".join(repr(a) for a in allowed)
         raise ValueError(f"{name} must be one of {options}, got {value!r}")
     return value
+
+
+def check_labels(value: Any, name: str, n: int, default_prefix: str) -> tuple[str, ...]:
+    """``n`` unique labels: the given ones (as str), or ``default_prefix1 .. default_prefixn``."""
+    if value is None:
+        return tuple(f"{default_prefix}{i + 1}" for i in range(n))
+    labels = tuple(str(v) for v in value)
+    if len(labels) != n:
+        raise ShapeError(f"{name} must have {n} entries, got {len(labels)}")
+    if len(set(labels)) != n:
+        raise ValueError(f"{name} must be unique, got {labels}")
+    return labels
