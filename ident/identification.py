@@ -6,9 +6,14 @@
 3. the measured shapes (accelerometers and piezo sensors) turned into the a-priori model's
    coordinates through its recovery matrix and ``K_s``
    (:func:`ident.expansion.coordinates_from_outputs`);
-4. the equation-error update of ``(M, C, K)`` (:func:`ident.update.update_model`), by default
-   penalized least squares, which suits measured data on a reduced model (the paper's ref. 23
-   is an equation-error method; see :mod:`ident.update`);
+4. the equation-error update of ``(M, C, K)`` (:func:`ident.update.update_model`). Default:
+   the exact (minimum-change) method on the real normal-mode approximation of the measured
+   shapes (:func:`ident.modal.real_normal_shapes`). With as many modes as coordinates these data
+   are consistent with a symmetric model (classical damping) and the result reproduces the
+   measured eigenvalues exactly. Complex shapes with penalized least squares
+   (``shapes="complex", method="least-squares"``) allow non-proportional damping, but on the
+   shipped test their small errors in modes 4-5 move the identified frequencies by up to 14 %
+   (20 noise seeds at 40 dB), where the real shapes keep every frequency within 1e-4;
 5. the modal scaling of the identified model to the measured residues of the actuator FRFs
    (:func:`ident.scaling.scale_to_residues`): eigendata leave each mode's scale free, and with it
    the input matrix ``B = -M^-1 K_D`` that a controller design needs.
@@ -32,7 +37,7 @@ from .beam import build_model
 from .description import load_description
 from .expansion import coordinates_from_outputs
 from .frf import FRFData, WelchAverager, segment_starts
-from .modal import ModalResult, extract_modes
+from .modal import ModalResult, extract_modes, real_normal_shapes
 from .model import StructuralModel
 from .provenance import file_sha256, package_version
 from .recording import Recording
@@ -155,7 +160,8 @@ def identify(
     fmax: float | None = None,
     max_order: int = 40,
     reduction: str = "guyan",
-    method: str = "least-squares",
+    method: str = "exact",
+    shapes: str = "real",
     regularization: float = 1e-5,
     mac_threshold: float = 0.8,
     scale: str = "residues",
@@ -180,12 +186,13 @@ def identify(
         Highest LSCF model order of the stabilization diagram.
     reduction : {"guyan", "serep", "none"}, keyword-only
         Reduction of the a-priori model (its coordinates are the identified model's).
-    method : {"least-squares", "exact"}, keyword-only
+    method : {"exact", "least-squares"}, keyword-only
         Update method (:func:`ident.update.update_matrices`).
+    shapes : {"real", "complex"}, keyword-only
+        Use the real normal-mode approximation of the measured shapes, or the complex shapes
+        (for non-proportional damping; pair with ``method="least-squares"``).
     regularization, mac_threshold : float, keyword-only
-        Passed to the update. The default regularization, 1e-5, was chosen on the shipped
-        recording (frequency error of mode 1 0.04 %, against 0.08 % at 1e-4 and 0.007 % but
-        3x the damping error at 1e-6).
+        Passed to the update (``regularization`` to the least-squares method only).
     scale : {"residues", "none"}, keyword-only
         Rescale the identified modes to the measured residues (needs actuator references).
     response_dofs : sequence of str, optional, keyword-only
@@ -202,7 +209,8 @@ def identify(
         fewer modes than needed, a mode that matches no a-priori mode, or an identified model
         that would lose definiteness.
     """
-    check_choice(method, "method", ("least-squares", "exact"))
+    check_choice(method, "method", ("exact", "least-squares"))
+    check_choice(shapes, "shapes", ("real", "complex"))
     check_choice(scale, "scale", ("residues", "none"))
     rec_path, beam_path = Path(recording), Path(beam)
     a_priori = build_model(load_description(beam_path), reduction=reduction)
@@ -231,6 +239,8 @@ def identify(
         raise ValueError(f"{rec_path.name}: no physical modes found in {spans} Hz")
     labels = list(modes.dof_labels or ())
     phi = coordinates_from_outputs(a_priori, modes.phi, labels)
+    if shapes == "real":
+        phi = real_normal_shapes(phi)
     record: dict[str, Any] = {
         "producer": "piezo identify",
         "version": package_version(),
@@ -240,11 +250,12 @@ def identify(
         },
         "extraction": {"method": modes.method, "bands [Hz]": [list(b) for b in spans],
                        "max_order": max_order, "n_modes": int(modes.lam.size),
-                       "dofs": labels, "frf": frf.source},
+                       "dofs": labels, "frf": frf.source, "shapes": shapes},
     }
+    options = {"regularization": regularization} if method == "least-squares" else {}
     updated = update_model(
-        a_priori, modes.lam, phi, method=method, regularization=regularization,
-        mac_threshold=mac_threshold, provenance=record,
+        a_priori, modes.lam, phi, method=method, mac_threshold=mac_threshold,
+        provenance=record, **options,
     )
     scaling = scale_to_residues(updated.model, modes) if scale == "residues" else None
     return Identification(

@@ -67,6 +67,7 @@ __all__ = [
     "mac",
     "modes_from_state_space",
     "mpc",
+    "real_normal_shapes",
     "refine_poles",
     "select_poles",
 ]
@@ -102,6 +103,24 @@ def mac(phi_a: np.ndarray, phi_b: np.ndarray) -> np.ndarray:
     den = np.outer(np.sum(np.abs(a) ** 2, axis=0), np.sum(np.abs(b) ** 2, axis=0))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(den > 0, num / den, 0.0)
+
+
+def real_normal_shapes(phi: np.ndarray) -> np.ndarray:
+    """Real normal-mode approximation of complex shapes: each column rotated to its best real
+    phase, then its real part, scaled to a largest component of +1.
+
+    The rotation ``exp(-i theta)`` with ``theta = arg(sum phi_j^2) / 2`` maximizes
+    ``|Re(phi e^-i theta)|^2`` (the shape's principal real direction). For lightly, nearly
+    classically damped structures (MPC close to 1, :func:`mpc`) it is the normal mode the complex
+    one would be without the damping's coupling.
+    """
+    P = np.atleast_2d(np.asarray(phi, dtype=complex).T).T
+    out = np.empty(P.shape)
+    for r in range(P.shape[1]):
+        v = P[:, r] * np.exp(-0.5j * np.angle(np.sum(P[:, r] ** 2)))
+        v = v.real
+        out[:, r] = v / v[np.argmax(np.abs(v))]
+    return out
 
 
 def mpc(phi: np.ndarray) -> np.ndarray:
