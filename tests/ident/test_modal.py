@@ -231,3 +231,17 @@ def test_accuracy_at_least_that_of_sdypy_ema():
     ema_f, ema_z = np.asarray(model.nat_freq), np.asarray(model.nat_xi)
     assert np.all(e_ours[0] <= np.abs(ema_f / truth.f - 1) + 1e-12)
     assert np.all(e_ours[1] <= np.abs(ema_z / truth.zeta - 1) + 1e-12)
+
+
+def test_real_normal_shapes_undo_a_complex_factor():
+    from ident.modal import real_normal_shapes
+
+    rng = np.random.default_rng(3)
+    psi = rng.standard_normal((6, 3))
+    psi /= psi[np.argmax(np.abs(psi), axis=0), np.arange(3)]  # largest component +1
+    phi = psi * np.exp(1j * np.array([0.3, -2.0, 1.2]))  # any complex scaling per mode
+    phi = phi + 1e-3j * rng.standard_normal((6, 3)) * np.abs(phi)  # slightly complex
+    out = real_normal_shapes(phi)
+    # the residual imaginary parts are 1e-3: the real shapes agree to that order
+    assert np.allclose(out, psi, atol=5e-3)
+    assert np.allclose(out[np.argmax(np.abs(out), axis=0), np.arange(3)], 1.0)
