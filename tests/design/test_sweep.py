@@ -62,6 +62,7 @@ def _stable_part(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=VOLATILE).sort_values("point").reset_index(drop=True)
 
 
+@pytest.mark.slow
 def test_placement_sweep_of_1000_designs_locally(local_run, big_sweep):
     res = local_run
     assert res.n_points == 1000 and res.complete and res.n_evaluated == 1000
@@ -87,6 +88,7 @@ def test_placement_sweep_of_1000_designs_locally(local_run, big_sweep):
     print(f"\nlocal threads (2): {res.throughput:.0f} designs/s")
 
 
+@pytest.mark.slow
 def test_placement_sweep_on_a_local_cluster_gives_the_same_results(
         local_run, big_sweep, tmp_path):
     from distributed import LocalCluster
@@ -132,6 +134,7 @@ _KILLED_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_resume_after_the_process_is_killed(beam, data_dir, tmp_path):
     folder = tmp_path / "killed"
     script = _KILLED_SCRIPT.format(beam=str(data_dir / "beam" / "paper_beam.toml"),
