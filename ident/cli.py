@@ -299,42 +299,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_frf(args: argparse.Namespace) -> int:
-    from .frf import WelchAverager, segment_starts
+    from .frf import frf_from_recording
     from .recording import Recording, add_to_recording
 
     with Recording(args.recording) as rec:
-        g = rec.group(args.group)
-        setup = rec.setup
-        refs = args.references or [c for c in g.channels
-                                   if setup.channel(c).role == "reference"]
-        resps = args.responses or [c for c in g.channels if setup.channel(c).role == "response"]
-        if not refs or not resps:
-            raise ValueError(f"group {g.name!r} needs references and responses "
-                             f"(found {refs} and {resps}); name them")
-        exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
-        window = args.window or {"burst": "rectangular", "chirp": "rectangular",
-                                 "impact": "exponential"}.get(exc, "hann")
-        nperseg = args.nperseg or setup.excitation.get("frame_samples")
-        if not nperseg:
-            raise ValueError("give --nperseg (the recording does not state a frame length)")
-        overlap = args.overlap if args.overlap is not None else (0.5 if window == "hann" else 0)
-        if not 0 <= overlap < 1:
-            raise ValueError(f"--overlap must be in [0, 1), got {overlap}")
-        starts = segment_starts(g.n_samples, int(nperseg), round(overlap * nperseg))
-        avg = WelchAverager(len(refs), len(resps), g.fs, int(nperseg), window=window,
-                            exponential_end=args.exponential_end, estimator=args.estimator)
-        with _progress(len(starts), "frf") as bar:
-            for s in starts:
-                seg = rec.read_time(g.name, channels=list(refs) + list(resps), start=s,
-                                    stop=s + int(nperseg)).data.astype(float)
-                avg.add(seg[:, :len(refs)], seg[:, len(refs):])
-                bar.update(1)
-        ch = [setup.channel(c) for c in refs], [setup.channel(c) for c in resps]
-        frf = avg.result(
-            inputs=refs, outputs=resps, input_dofs=[c.dof for c in ch[0]],
-            output_dofs=[c.dof for c in ch[1]], input_units=[c.unit for c in ch[0]],
-            output_units=[c.unit for c in ch[1]], source=f"time/{g.name}",
+        frf = frf_from_recording(
+            rec, group=args.group, references=args.references, responses=args.responses,
+            window=args.window, nperseg=args.nperseg, overlap=args.overlap,
+            estimator=args.estimator, exponential_end=args.exponential_end, progress=True,
         )
+    window = frf.window
     out = add_to_recording(args.recording, frfs={args.name: frf}, output=args.into)
     print(f"FRF set {args.name!r}: {frf.n_outputs} responses x {frf.n_inputs} references, "
           f"{frf.f.size} lines to {frf.f[-1]:g} Hz, {frf.n_averages} averages ({window}); "

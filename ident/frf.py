@@ -27,11 +27,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from .validation import ShapeError, as_float_array, check_choice, check_labels
+
+if TYPE_CHECKING:
+    from .recording import Recording
+
+_WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponential"}
 
 __all__ = [
     "ESTIMATORS",
@@ -40,6 +45,7 @@ __all__ = [
     "WelchAverager",
     "detect_impacts",
     "estimate_frf",
+    "frf_from_recording",
     "segment_starts",
 ]
 
@@ -450,3 +456,57 @@ def detect_impacts(
             hits.append(int(k))
     pre = round(pretrigger * fs)
     return np.maximum(np.asarray(hits) - pre, 0)
+
+
+def frf_from_recording(
+    rec: Recording,
+    *,
+    group: str | None = None,
+    references: Sequence[str] | None = None,
+    responses: Sequence[str] | None = None,
+    window: str | None = None,
+    nperseg: int | None = None,
+    overlap: float | None = None,
+    estimator: str = "H1",
+    exponential_end: float = 0.01,
+    progress: bool = False,
+) -> FRFData:
+    """H1/H2 FRFs of a time group, frame by frame (memory bounded by one frame).
+
+    ``progress`` shows a bar on stderr (when it is a terminal). Defaults come from the
+    recording: references and responses from the channel map's roles,
+    the window from the excitation (rectangular for burst and chirp, exponential for impact,
+    Hann otherwise), the frame length from the setup's ``frame_samples``.
+    """
+    g = rec.group(group)
+    setup = rec.setup
+    refs = list(references or [c for c in g.channels if setup.channel(c).role == "reference"])
+    resps = list(responses or [c for c in g.channels if setup.channel(c).role == "response"])
+    if not refs or not resps:
+        raise ValueError(
+            f"group {g.name!r} needs references and responses (found {refs} and {resps})"
+        )
+    exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
+    window = window or _WINDOWS.get(exc, "hann")
+    nperseg = int(nperseg or setup.excitation.get("frame_samples") or 0)
+    if nperseg <= 0:
+        raise ValueError("the recording does not state a frame length: give nperseg")
+    overlap = (0.5 if window == "hann" else 0.0) if overlap is None else overlap
+    if not 0 <= overlap < 1:
+        raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+    avg = WelchAverager(len(refs), len(resps), g.fs, nperseg, window=window,
+                        exponential_end=exponential_end, estimator=estimator)
+    starts = segment_starts(g.n_samples, nperseg, round(overlap * nperseg))
+    from tqdm import tqdm
+
+    for s in tqdm(starts, desc="frf", unit="frame", disable=not progress or None, leave=False):
+        seg = rec.read_time(g.name, channels=refs + resps, start=s, stop=s + nperseg).data
+        seg = seg.astype(float)
+        avg.add(seg[:, : len(refs)], seg[:, len(refs):])
+    ch_in = [setup.channel(c) for c in refs]
+    ch_out = [setup.channel(c) for c in resps]
+    return avg.result(
+        inputs=refs, outputs=resps, input_dofs=[c.dof for c in ch_in],
+        output_dofs=[c.dof for c in ch_out], input_units=[c.unit for c in ch_in],
+        output_units=[c.unit for c in ch_out], source=f"time/{g.name}",
+    )

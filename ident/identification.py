@@ -36,7 +36,7 @@ import pandas as pd
 from .beam import build_model
 from .description import load_description
 from .expansion import coordinates_from_outputs
-from .frf import FRFData, WelchAverager, segment_starts
+from .frf import FRFData, frf_from_recording
 from .modal import ModalResult, extract_modes, real_normal_shapes
 from .model import StructuralModel
 from .provenance import file_sha256, package_version
@@ -45,10 +45,7 @@ from .scaling import ModalScaling, scale_to_residues
 from .update import UpdateResult, UpdateTables, update_model, update_tables
 from .validation import check_choice
 
-__all__ = ["Identification", "frf_from_recording", "identification_report", "identify"]
-
-_WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponential"}
-
+__all__ = ["Identification", "identification_report", "identify"]
 
 @dataclass(frozen=True, eq=False)
 class Identification:
@@ -82,53 +79,6 @@ class Identification:
     scaling: ModalScaling | None
     tables: UpdateTables
     frf: FRFData
-
-
-def frf_from_recording(
-    rec: Recording,
-    *,
-    group: str | None = None,
-    references: Sequence[str] | None = None,
-    responses: Sequence[str] | None = None,
-    window: str | None = None,
-    nperseg: int | None = None,
-    overlap: float | None = None,
-    estimator: str = "H1",
-) -> FRFData:
-    """H1/H2 FRFs of a time group, frame by frame (memory bounded by one frame).
-
-    Defaults come from the recording: references and responses from the channel map's roles,
-    the window from the excitation (rectangular for burst and chirp, exponential for impact,
-    Hann otherwise), the frame length from the setup's ``frame_samples``.
-    """
-    g = rec.group(group)
-    setup = rec.setup
-    refs = list(references or [c for c in g.channels if setup.channel(c).role == "reference"])
-    resps = list(responses or [c for c in g.channels if setup.channel(c).role == "response"])
-    if not refs or not resps:
-        raise ValueError(
-            f"group {g.name!r} needs references and responses (found {refs} and {resps})"
-        )
-    exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
-    window = window or _WINDOWS.get(exc, "hann")
-    nperseg = int(nperseg or setup.excitation.get("frame_samples") or 0)
-    if nperseg <= 0:
-        raise ValueError("the recording does not state a frame length: give nperseg")
-    overlap = (0.5 if window == "hann" else 0.0) if overlap is None else overlap
-    if not 0 <= overlap < 1:
-        raise ValueError(f"overlap must be in [0, 1), got {overlap}")
-    avg = WelchAverager(len(refs), len(resps), g.fs, nperseg, window=window, estimator=estimator)
-    for s in segment_starts(g.n_samples, nperseg, round(overlap * nperseg)):
-        seg = rec.read_time(g.name, channels=refs + resps, start=s, stop=s + nperseg).data
-        seg = seg.astype(float)
-        avg.add(seg[:, : len(refs)], seg[:, len(refs):])
-    ch_in = [setup.channel(c) for c in refs]
-    ch_out = [setup.channel(c) for c in resps]
-    return avg.result(
-        inputs=refs, outputs=resps, input_dofs=[c.dof for c in ch_in],
-        output_dofs=[c.dof for c in ch_out], input_units=[c.unit for c in ch_in],
-        output_units=[c.unit for c in ch_out], source=f"time/{g.name}",
-    )
 
 
 def _merge(parts: Sequence[ModalResult]) -> ModalResult:
