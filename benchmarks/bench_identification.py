@@ -38,7 +38,7 @@ from design.paper import load_paper_example  # noqa: E402
 from ident.identification import identify  # noqa: E402
 from ident.virtual_test import simulate_test  # noqa: E402
 
-BANDS = [(10.0, 150.0), (150.0, 3900.0)]
+BAND = {"fmin": 10.0, "fmax": 3900.0}
 BEAM = ROOT / "data" / "beam" / "paper_beam.toml"
 
 
@@ -55,7 +55,7 @@ def robustness(seeds: int, snr_db: float) -> pd.DataFrame:
             path = Path(tmp) / f"test{seed}.mcap"
             simulate_test(truth, snr_db=snr_db, seed=1000 + seed, **TEST).write(
                 path, dtype="float32", include_truth=False)
-            model = identify(path, BEAM, bands=BANDS).model
+            model = identify(path, BEAM, **BAND).model
             A, B, C = model.state_space()
             ident = modal_properties(A)
             G = optimal_output_feedback(A, B, C, ex.Q["a"], ex.R, ex.X0).G
@@ -86,7 +86,7 @@ def end_to_end(repeats: int = 3) -> list[float]:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "design", "run",
                str(ROOT / "data" / "recording" / "paper_beam_test.mcap"), "--beam", str(BEAM),
-               "--band", "10", "150", "--band", "150", "3900", "--out", str(Path(tmp) / "out")]
+               "--fmin", "10", "--fmax", "3900", "--out", str(Path(tmp) / "out")]
         for _ in range(repeats):
             t = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True)

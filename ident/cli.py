@@ -178,7 +178,7 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--method", choices=("lscf", "era"), default="lscf")
     p.add_argument("--fmin", type=float, metavar="HZ", help="band start")
     p.add_argument("--fmax", type=float, metavar="HZ", help="band end")
-    p.add_argument("--max-order", type=int, default=40, help="highest model order (%(default)s)")
+    p.add_argument("--max-order", type=int, default=60, help="highest model order (%(default)s)")
     p.add_argument("--no-refine", action="store_true", help="LSCF poles without refinement")
     p.add_argument("--name", help="mode set name (default: the method)")
     p.add_argument("--into", metavar="OUT.mcap", help="write the recording with the modes here")

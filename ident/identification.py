@@ -108,7 +108,7 @@ def identify(
     bands: Sequence[tuple[float, float]] | None = None,
     fmin: float | None = None,
     fmax: float | None = None,
-    max_order: int = 40,
+    max_order: int = 60,
     reduction: str = "guyan",
     method: str = "exact",
     shapes: str = "real",
@@ -133,7 +133,9 @@ def identify(
     fmin, fmax : float, optional, keyword-only
         The band [Hz] when ``bands`` is not given.
     max_order : int, keyword-only
-        Highest LSCF model order of the stabilization diagram.
+        Highest LSCF model order of the stabilization diagram. A mode near the low edge of a
+        wide band needs a high order: on the shipped test (10-3900 Hz) the 60 Hz mode's pole is
+        still 1 % and 110 % off in frequency and damping at order 40, and selected at 60.
     reduction : {"guyan", "serep", "none"}, keyword-only
         Reduction of the a-priori model (its coordinates are the identified model's).
     method : {"exact", "least-squares"}, keyword-only

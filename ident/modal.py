@@ -705,7 +705,7 @@ def lscf(
     *,
     fmin: float | None = None,
     fmax: float | None = None,
-    max_order: int = 40,
+    max_order: int = 60,
     orders: Sequence[int] | None = None,
     criteria: SelectionCriteria | None = None,
     residuals: bool = True,
@@ -1157,7 +1157,7 @@ def extract_modes(
     method: Literal["lscf", "era"] = "lscf",
     fmin: float | None = None,
     fmax: float | None = None,
-    max_order: int = 40,
+    max_order: int = 60,
     criteria: SelectionCriteria | None = None,
 ) -> ModalResult:
     """Modes of a set of FRFs by LSCF (default) or ERA, with automatic pole selection."""

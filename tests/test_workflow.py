@@ -21,7 +21,7 @@ from design.workflow import run_workflow, write_workflow
 from ident import StructuralModel
 from ident.identification import identify
 
-BANDS = [(10.0, 150.0), (150.0, 3900.0)]
+BAND = {"fmin": 10.0, "fmax": 3900.0}  # the README command's band
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def shipped(data_dir):
 @pytest.fixture(scope="module")
 def workflow(shipped):
     rec, beam, _ = shipped
-    return run_workflow(rec, beam, bands=BANDS)
+    return run_workflow(rec, beam, **BAND)
 
 
 def test_identified_modes_match_the_truth(shipped, workflow):
@@ -44,7 +44,7 @@ def test_identified_modes_match_the_truth(shipped, workflow):
     true = modal_properties(truth.state_space()[0])
     f_err = identified["omega [rad/s]"] / true["omega [rad/s]"] - 1
     z_err = identified["zeta [-]"] / true["zeta [-]"] - 1
-    # acceptance: 0.1 % and 10 % (measured on this recording: 1.3e-5 and 0.3 %)
+    # acceptance: 0.1 % and 10 % (measured on this recording: 1.6e-5 and 0.3 %)
     assert np.abs(f_err).max() < 1e-3
     assert np.abs(z_err).max() < 0.10
 
@@ -67,8 +67,8 @@ def test_gain_designed_on_the_identified_model_works_on_the_truth(shipped, workf
 def test_modal_scaling_is_what_makes_the_design_transfer(shipped):
     """Without the residue scaling the identified B is far off: eigendata do not fix it."""
     rec, beam, truth = shipped
-    unscaled = identify(rec, beam, bands=BANDS, scale="none").model
-    scaled = identify(rec, beam, bands=BANDS).model
+    unscaled = identify(rec, beam, **BAND, scale="none").model
+    scaled = identify(rec, beam, **BAND).model
     B_true = truth.state_space()[1]
     err = [np.linalg.norm(m.state_space()[1] - B_true) / np.linalg.norm(B_true)
            for m in (unscaled, scaled)]
@@ -96,7 +96,7 @@ def test_report_shows_table6_beside_the_regenerated(workflow, tmp_path):
 
 def test_same_inputs_same_outputs(shipped, workflow):
     rec, beam, _ = shipped
-    again = run_workflow(rec, beam, bands=BANDS)
+    again = run_workflow(rec, beam, **BAND)
     assert again.identification.model.to_bytes() == workflow.identification.model.to_bytes()
 
 
@@ -104,8 +104,8 @@ def test_piezo_run_cli(shipped, tmp_path):
     rec, beam, _ = shipped
     out = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--band", "10",
-         "150", "--band", "150", "3900", "--out", str(out)],
+        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--fmin", "10",
+         "--fmax", "3900", "--out", str(out)],
         capture_output=True, text=True, check=False,
     )
     assert proc.returncode == 0, proc.stderr
@@ -140,8 +140,8 @@ def test_bad_inputs_are_one_line_and_write_nothing(shipped, tmp_path, case, matc
         beam.write_text(text)
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--band", "10",
-         "150", "--band", "150", "3900", "--out", str(out)],
+        [sys.executable, "-m", "design", "run", str(rec), "--beam", str(beam), "--fmin", "10",
+         "--fmax", "3900", "--out", str(out)],
         capture_output=True, text=True, check=False,
     )
     assert proc.returncode == 2, proc.stdout + proc.stderr
