@@ -19,9 +19,17 @@ from ident.provenance import package_version
 __all__ = ["build_parser", "main"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``piezo: error: ...``), exit 2."""
+
+    def error(self, message: str):
+        where = self.prog.removeprefix("piezo").strip()
+        self.exit(2, f"piezo: error: {where + ': ' if where else ''}{message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``piezo`` with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="piezo",
         description="Identification and optimal vibration control of beams with piezoceramic "
         "sensors and actuators.",
@@ -71,6 +79,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.set_defaults(func=_design)
     _add_run_command(subparsers)
+    _add_sweep_command(subparsers)
+    _add_spillover_command(subparsers)
 
 
 def _add_run_command(subparsers: argparse._SubParsersAction) -> None:
@@ -101,6 +111,144 @@ def _run(args: argparse.Namespace) -> int:
         tables["table6"] = result.table6
     _print_tables(tables)
     print(f"\nwrote {len(written)} files to {args.out}")
+    return 0
+
+
+def _grid_spec(text: str) -> tuple[str, tuple[float, float, int]]:
+    """``KEY=START:STOP:NUM`` (``np.linspace``) for ``piezo sweep --vary``."""
+    try:
+        key, values = text.split("=", 1)
+        start, stop, num = values.split(":")
+        return key.strip(), (float(start), float(stop), int(num))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--vary must be KEY=START:STOP:NUM (e.g. pair1.position=0:0.08:20), got {text!r}"
+        ) from exc
+
+
+def _ratios(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+
+
+def _add_sweep_command(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="placement sweep: patch positions and lengths on a grid, one design per point",
+        description="Design a gain for every patch placement on a grid of the beam description "
+        "and write the closed-loop damping per point (results.csv, figure.png) into a folder. "
+        "Runs on Dask, in-process by default or on a dask.distributed cluster (--address); "
+        "rerunning into the same folder resumes and repeats no finished design.",
+    )
+    p.add_argument("beam", type=Path, help="beam description (TOML)")
+    p.add_argument("--vary", type=_grid_spec, action="append", required=True,
+                   metavar="KEY=START:STOP:NUM",
+                   help="a patch key and its values, e.g. pair1.position=0:0.08:20 (m)")
+    p.add_argument("--damping-ratios", type=_ratios, default=None,
+                   help="modal damping ratios of the first modes, e.g. 0.0178,0.0041")
+    p.add_argument("--structure", choices=("full", "diagonal"), default="full")
+    p.add_argument("--out", required=True, type=Path, help="sweep folder (resumable)")
+    p.add_argument("--address", default=None, help="dask.distributed scheduler address")
+    p.add_argument("--workers", type=int, default=None, help="local worker threads")
+    p.set_defaults(func=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ident.description import load_description
+
+    from .sweep import PlacementSweep, run_sweep
+
+    grid = {key: np.linspace(a, b, n) for key, (a, b, n) in args.vary}
+    sweep = PlacementSweep.from_description(
+        load_description(args.beam), grid, damping_ratios=args.damping_ratios,
+        structure=args.structure,
+    )
+    res = run_sweep(sweep, args.out, address=args.address, workers=args.workers)
+    print(f"{res.n_points} designs ({res.n_resumed} resumed, {res.n_evaluated} evaluated) in "
+          f"{args.out}; complete: {res.complete}")
+    return 0
+
+
+def _add_spillover_command(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "spillover",
+        help="a design case's gain, from the reduced model, closed around a full FE model",
+        description="Design the gain of one case of the design file on the (reduced) model, "
+        "close it around the full finite element model of the beam description, and list the "
+        "closed-loop damping of the designed and the spillover modes and the gain margins. The "
+        "full model is the description's FE model (its first modes get the design model's "
+        "damping ratios), not an identified one.",
+    )
+    p.add_argument("model", type=Path, help="model file the gain is designed on")
+    p.add_argument("--beam", required=True, type=Path, help="beam description (TOML)")
+    p.add_argument("--design", type=Path, default=None, help="design file (default: the paper's)")
+    p.add_argument("--case", default="Q(a)", help="case of the design file (%(default)s)")
+    p.add_argument("--elements", type=int, default=40, help="elements of the full model")
+    p.add_argument("--residual-zeta", type=float, default=0.002,
+                   help="damping ratio of the full model's modes beyond the design model's")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.set_defaults(func=_spillover)
+
+
+def _spillover(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from ident.atomic import atomic_write_files
+    from ident.description import load_description
+    from ident.model import StructuralModel
+    from ident.provenance import file_sha256, package_version
+
+    from .cases import default_design_file, load_design_file, resolve_case
+    from .output_feedback import optimal_output_feedback
+    from .plots import figure_png
+    from .spillover import full_beam_model, spillover, spillover_table
+    from .sweep_plots import plot_spillover
+    from .tables import render_table
+
+    model = StructuralModel.load(args.model)
+    design = load_design_file(args.design if args.design is not None else default_design_file())
+    cases = {c.name: c for c in design.cases}
+    if args.case not in cases:
+        raise ValueError(f"--case {args.case!r} is not in {design.source} ({', '.join(cases)})")
+    A, B, C = model.state_space()
+    case = resolve_case(cases[args.case], A.shape[0], B.shape[1], C.shape[0],
+                        source=design.source)
+    res = optimal_output_feedback(A, B, C, case.Q, case.R, case.X0, method=case.method,
+                                  penalty=case.penalty, structure=case.structure)
+    if not res.converged:
+        raise ValueError(f"case {case.name!r} did not converge: {res.message}")
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    zeta = -lam.real / np.abs(lam)
+    full = full_beam_model(load_description(args.beam), n_elements=args.elements,
+                           damping_ratios=tuple(np.sort(zeta)[: model.n_dof]),
+                           residual_zeta=args.residual_zeta)
+    result = spillover(model, full, res.G)
+    table = spillover_table(result)
+    csv_text, md_text = render_table(table, title=f"Spillover of {case.name}")
+    fig = plot_spillover(result)[0].figure
+    record = {"producer": "piezo spillover", "version": package_version(),
+              "model": model.provenance_dict(), "case": case.name,
+              "beam": {"path": args.beam.name, "sha256": file_sha256(args.beam)},
+              "elements": args.elements, "residual_zeta": args.residual_zeta,
+              "stable": result.stable, "gain_margin": list(result.gain_margin),
+              "G [V/V]": res.G.tolist()}
+    written = atomic_write_files(args.out, {
+        "spillover.csv": csv_text.encode(), "spillover.md": md_text.encode(),
+        "spillover.png": figure_png(fig),
+        "spillover.json": (json.dumps(record, indent=2, sort_keys=True) + "\n").encode(),
+    })
+    print(f"{case.name} on the {args.elements}-element model: "
+          f"{'stable' if result.stable else 'UNSTABLE'}, least damped designed mode "
+          f"{result.min_zeta_designed:.3g}, spillover {result.min_zeta_spillover:.3g}, "
+          f"gain margin {result.gain_margin[0]:.3g}..{result.gain_margin[1]:.3g}; "
+          f"wrote {len(written)} files to {args.out}")
     return 0
 
 
