@@ -24,6 +24,7 @@ recording's and the description's SHA-256, extraction and update settings) and r
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -79,6 +80,59 @@ class Identification:
     scaling: ModalScaling | None
     tables: UpdateTables
     frf: FRFData
+
+
+# SI factor and time derivative (relative to velocity) of the response units a beam test uses
+_RESPONSE_UNITS = {
+    "m": (1.0, -1), "mm": (1e-3, -1), "um": (1e-6, -1),
+    "m/s": (1.0, 0), "mm/s": (1e-3, 0),
+    "m/s^2": (1.0, 1), "g": (9.80665, 1),
+    "V": (1.0, 0), "mV": (1e-3, 0),  # piezo sensors read K_s q', a rate like velocity
+}
+_REFERENCE_UNITS = {"V": 1.0, "mV": 1e-3}
+
+
+def _to_si_rates(modes: ModalResult, out_units: Sequence[str],
+                 in_units: Sequence[str], source: str) -> ModalResult:
+    """Shapes and residues in SI rates: every response as a velocity (m/s, or V for the piezo
+    sensors, which read ``K_s q'``), every reference in V.
+
+    A displacement shape is ``1 / lam`` times the velocity shape of the same mode and an
+    acceleration shape ``lam`` times it; the residues scale the same way, so mixed channels and
+    the modal scaling to the residues stay consistent.
+    """
+    factor = np.ones((modes.phi.shape[0], modes.lam.size), dtype=complex)
+    for i, unit in enumerate(out_units):
+        if unit not in _RESPONSE_UNITS:
+            raise ValueError(
+                f"{source}: response {modes.dof_labels[i]!r} is in {unit!r}; the identification "
+                f"takes {', '.join(_RESPONSE_UNITS)}"
+            )
+        si, power = _RESPONSE_UNITS[unit]
+        factor[i] = si * modes.lam ** (-power)
+    L = modes.L
+    if L is not None:
+        bad = [u for u in in_units if u not in _REFERENCE_UNITS]
+        if bad:
+            raise ValueError(f"{source}: references in {bad}; the scaling to residues needs "
+                             "actuator voltages (V, mV)")
+        L = L / np.array([_REFERENCE_UNITS[u] for u in in_units])[None, :]
+    phi = modes.phi * factor
+    return ModalResult(
+        lam=modes.lam, phi=phi, dof_labels=modes.dof_labels, L=L,
+        input_labels=modes.input_labels, quality=modes.quality, method=modes.method,
+        options=modes.options, source=modes.source,
+    )
+
+
+def _check_bands(spans: Sequence[tuple[float | None, float | None]]) -> None:
+    """Bands extracted separately must not overlap: a mode in two bands would count twice."""
+    edges = sorted((lo if lo is not None else 0.0, hi if hi is not None else np.inf)
+                   for lo, hi in spans)
+    for (lo1, hi1), (lo2, _) in itertools.pairwise(edges):
+        if lo2 < hi1:
+            raise ValueError(f"bands [{lo1:g}, {hi1:g}] and [{lo2:g}, ...] Hz overlap: a mode "
+                             "in both would be identified twice")
 
 
 def _merge(parts: Sequence[ModalResult]) -> ModalResult:
@@ -185,8 +239,10 @@ def identify(
             )
         frf = frf_from_recording(rec, group=g.name, responses=use)
     spans = list(bands) if bands else [(fmin, fmax)]
+    _check_bands(spans)
     modes = _merge([extract_modes(frf, fmin=lo, fmax=hi, max_order=max_order)
                     for lo, hi in spans])
+    modes = _to_si_rates(modes, frf.output_units, frf.input_units, rec_path.name)
     if modes.lam.size == 0:
         raise ValueError(f"{rec_path.name}: no physical modes found in {spans} Hz")
     labels = list(modes.dof_labels or ())

@@ -102,8 +102,9 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
     model : StructuralModel
         An identified model (its eigenvalues close to the measured ones).
     modes : ModalResult
-        Measured modes with participation factors ``L`` (references: the model's actuators;
-        responses: velocities at its recovery DOFs, or its sensors).
+        Measured modes with participation factors ``L`` (references: the model's actuators, in
+        V; responses: velocities in m/s at its recovery DOFs, or its sensors in V -- SI rates,
+        see :func:`ident.identification.identify`, which converts the recording's units).
 
     Raises
     ------
@@ -133,6 +134,11 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
                 "opposite phase of the model's; check the channel polarity"
             )
         j = int(np.argmin(np.abs(omega - abs(lam[k]))))  # the undamped mode it belongs to
+        if j + 1 in [row["model mode"] for row in rows]:
+            raise ValueError(
+                f"measured modes {[row['f [Hz]'] for row in rows if row['model mode'] == j + 1]}"
+                f" and {abs(lam_m) / (2 * np.pi):.4g} Hz pair with the same model mode {j + 1}"
+            )
         s[j] = float(np.vdot(R_model, R_model).real) / proj
         before = np.linalg.norm(R_model - R_meas) / np.linalg.norm(R_meas)
         after = np.linalg.norm(R_model / s[j] - R_meas) / np.linalg.norm(R_meas)

@@ -60,3 +60,22 @@ def test_scaling_needs_actuator_residues(truth):
     hammer = TestSystem.from_model(truth, force_at=["tip"], actuators=False).modes()
     with pytest.raises(ValueError, match="reference 'tip' is not an actuator"):
         scale_to_residues(truth, hammer)
+
+
+def test_channel_units_are_converted_before_scaling(truth):
+    """The same test recorded in mm/s and m/s^2 gives the same B (was silently 1000x off)."""
+    from ident.identification import _to_si_rates
+    from ident.modal import ModalResult
+
+    modes = TestSystem.from_model(truth, sensors=False).modes()  # velocities in m/s, refs in V
+    units = ["mm/s", "m/s^2"] * (modes.phi.shape[0] // 2) + ["m/s"] * (modes.phi.shape[0] % 2)
+    factor = np.array([[1e3] * modes.lam.size if u == "mm/s" else
+                       modes.lam if u == "m/s^2" else [1.0] * modes.lam.size for u in units])
+    as_recorded = ModalResult(lam=modes.lam, phi=modes.phi * factor, dof_labels=modes.dof_labels,
+                              L=modes.L / 1e3, input_labels=modes.input_labels)  # refs in mV
+    si = _to_si_rates(as_recorded, units, ["mV"] * modes.L.shape[1], "test")
+    assert np.allclose(si.phi, modes.phi, rtol=1e-12)
+    B = scale_to_residues(truth, si).model.state_space()[1]
+    assert np.allclose(B, truth.state_space()[1], rtol=1e-8, atol=1e-8 * np.abs(B).max())
+    with pytest.raises(ValueError, match="is in 'N'; the identification takes"):
+        _to_si_rates(as_recorded, ["N"] * len(units), ["V"] * 2, "test")
