@@ -146,6 +146,8 @@ def damping_table(
     if open_loop is not None:
         cases[open_loop] = modal_properties(A)
     for name, G in gains.items():
+        if str(name) == open_loop or str(name) in cases:
+            raise ValueError(f"gains: case name {name!r} is used twice (or is the open loop's)")
         cases[str(name)] = modal_properties(closed_loop_matrix(A, B, C, G))
     parts = {
         name: df[["omega [rad/s]", "zeta [-]"]] for name, df in cases.items()

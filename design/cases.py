@@ -24,6 +24,7 @@ so a design file can be read without a model.
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from collections.abc import Mapping
@@ -188,6 +189,8 @@ def parse_design(raw: Mapping[str, Any], *, source: str = "<dict>") -> DesignFil
             raise fail(f"{key}.name", "must be a non-empty string")
         if name in names:
             raise fail(f"{key}.name", f"duplicate case name {name!r}")
+        if name == "no control":
+            raise fail(f"{key}.name", "'no control' is reserved for the open loop")
         names.add(name)
         merged = {**defaults, **case}
         method = merged.get("method", "newton")
@@ -205,7 +208,8 @@ def parse_design(raw: Mapping[str, Any], *, source: str = "<dict>") -> DesignFil
 
 
 def _positive(value, key, fail) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+    if (isinstance(value, bool) or not isinstance(value, int | float) or not value > 0
+            or not math.isfinite(value)):
         raise fail(key, f"must be a positive number, got {value!r}")
     return float(value)
 

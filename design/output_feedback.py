@@ -261,9 +261,13 @@ class _Problem:
         return HE.ravel()[self.idx]
 
     def stationarity(self, p: _Point) -> float:
-        """``g^T H0^-1 g / J``: predicted relative decrease of a full metric step."""
+        """``g^T H0^-1 g / J``: predicted relative decrease of a full metric step.
+
+        ``J = 0`` (``Q = 0`` at ``G = 0``) is the global minimum: its gradient is zero too.
+        """
         y = scipy.linalg.cho_solve(p.H0_chol, p.g)
-        return float(p.g @ y) / p.J
+        decrease = float(p.g @ y)
+        return decrease / p.J if p.J > 0 else (0.0 if decrease == 0 else math.inf)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -428,6 +432,8 @@ def optimal_output_feedback(
         raise ValueError("G0 must stabilize A - B G0 C; it does not")
     if maxiter is None:
         maxiter = 200 if method == "newton" else 20000
+    if isinstance(maxiter, bool) or not isinstance(maxiter, int) or maxiter < 1:
+        raise ValueError(f"maxiter must be a positive integer, got {maxiter!r}")
     run = _newton if method == "newton" else _moerder_calise
     point, iterations, history, converged, message = run(problem, start, rtol, maxiter)
     problem.complete(point)
@@ -553,6 +559,8 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     problem.complete(p)
     # First region: the metric (Moerder-Calise) step, but no longer than sqrt(J) in the H0
     # norm -- beyond that the quadratic model would predict a decrease larger than J itself.
+    if problem.stationarity(p) <= rtol:
+        return p, 0, history, True, "stationarity below rtol"
     radius = min(math.sqrt(problem.stationarity(p) * p.J), math.sqrt(p.J))
     radius = max(radius, 1e-300)
     path = _SteihaugPath(problem, p)

@@ -48,6 +48,9 @@ GOOD = {"version": 1, "cases": [{"name": "a", "Q": "identity"}]}
         ({"version": 1, "cases": [{"name": "a", "Q": 1, "structure": "upper"}]},
          r"cases\[0\].structure: must be 'full', 'diagonal'"),
         ({**GOOD, "duration": -1}, "duration: must be a positive number"),
+        ({**GOOD, "duration": float("inf")}, "duration: must be a positive number"),
+        ({"version": 1, "cases": [{"name": "no control", "Q": 1}]},
+         r"cases\[0\].name: 'no control' is reserved"),
         ({**GOOD, "defaults": {"Q": 1}}, "defaults.Q: unknown key"),
     ],
 )

@@ -156,10 +156,13 @@ def test_structure_mask_holds_entries_at_zero_with_moerder_calise():
     assert newton.converged and mc.converged
     assert np.all(mc.G[~mask] == 0) and np.all(newton.G[~mask] == 0)
     assert mc.J == pytest.approx(newton.J, rel=1e-6)
-    # a stationary point of the structured problem: the gradient vanishes on the free entries
-    # only (rtol 1e-10 on g^T H0^-1 g / J)
+    # a stationary point of the structured problem (rtol 1e-10 on g^T H0^-1 g / J): the
+    # gradient on the free entries has fallen by orders of magnitude from G0 = 0's
     assert newton.stationarity <= 1e-10
-    assert np.abs(newton.gradient[~mask]).max() == 0
+    prob = _Problem(*_balance(A, B, C, np.eye(12), np.eye(12)), np.eye(3), np.zeros((3, 3)),
+                    mask)
+    g0 = prob.complete(prob.point(np.zeros((3, 3)))).g  # gradient at G0 = 0, free entries
+    assert np.abs(newton.gradient[mask]).max() < 1e-4 * np.abs(g0).max()
 
 
 # -------------------------------------------------------------------------------- LQR limit
@@ -261,11 +264,24 @@ def test_bad_input_names_the_argument(change, match):
         ({"G0": np.full((2, 2), 1.0)}, "G0 must stabilize"),
         ({"G0": np.ones((2, 2)) * 1e-5, "structure": DIAGONAL}, "G0 must be zero"),
         ({"rtol": -1.0}, "rtol must be a positive number"),
+        ({"maxiter": 0}, "maxiter must be a positive integer"),
+        ({"maxiter": 2.5}, "maxiter must be a positive integer"),
     ],
 )
 def test_bad_options_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         optimal_output_feedback(**GOOD, **kwargs)
+
+
+def test_zero_cost_is_the_optimum():
+    """Q = 0 at G0 = 0 gives J = 0, the global minimum: converged at once (was 0/0)."""
+    A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[0.0, 1.0]])
+    for method in ("newton", "moerder-calise"):
+        res = optimal_output_feedback(A, B, C, np.zeros((2, 2)), np.eye(1), np.eye(2),
+                                      method=method)
+        assert res.converged and res.J == 0 and np.all(res.G == 0)
 
 
 def test_unknown_keyword_is_an_error():
