@@ -160,4 +160,4 @@ def write_workflow(result: WorkflowResult, out: str | os.PathLike[str]) -> list[
         files[f"{name}.png"] = figure_png(fig)
     files["report.md"] = _report(result).encode()
     files["run.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
-    return atomic_write_files(out, files)
+    return atomic_write_files(out, files, stale=("table6.csv", "table6.md"))

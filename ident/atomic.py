@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -69,14 +69,20 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
 
 
 def atomic_write_files(
-    folder: str | os.PathLike[str], files: dict[str, bytes]
+    folder: str | os.PathLike[str], files: dict[str, bytes], *, stale: Iterable[str] = ()
 ) -> list[Path]:
     """Write already rendered files (name to bytes) into ``folder`` (created), each atomically.
 
     Render everything first and call this last: an error while rendering then leaves nothing.
+    Files are written in the order given (put the record that describes the others last: it
+    marks a complete run). ``stale`` names files an earlier run may have left that this one
+    does not produce; they are removed first, so no old output sits beside the new record.
     """
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
+    for name in set(stale) - set(files):
+        with contextlib.suppress(FileNotFoundError):
+            (out / name).unlink()
     for name, data in files.items():
         atomic_write_bytes(out / name, data)
     return [out / name for name in files]

@@ -82,3 +82,13 @@ def test_load_rejects_other_files(tmp_path):
         StructuralModel.load(tmp_path / "y.npz")
     with pytest.raises(ModelFileError, match="does not exist"):
         StructuralModel.load(tmp_path / "missing.npz")
+
+
+def test_atomic_write_files_removes_stale_outputs(tmp_path):
+    from ident.atomic import atomic_write_files
+
+    atomic_write_files(tmp_path, {"a.csv": b"1", "t.md": b"old", "run.json": b"{}"})
+    atomic_write_files(tmp_path, {"a.csv": b"2", "run.json": b"{}"}, stale=("t.md", "x.md"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "run.json"]
+    assert (tmp_path / "a.csv").read_bytes() == b"2"
+    assert oct((tmp_path / "a.csv").stat().st_mode & 0o777) != oct(0o600)  # not mkstemp's
