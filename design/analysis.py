@@ -15,6 +15,8 @@ import pandas as pd
 
 from ident.validation import as_float_array
 
+from .statespace import state_space
+
 __all__ = [
     "closed_loop_matrix",
     "damping_table",
@@ -36,13 +38,9 @@ def closed_loop_matrix(A: np.ndarray, B: np.ndarray, C: np.ndarray, G: np.ndarra
     C : (r, n) array_like
     G : (m, r) array_like
     """
-    A = as_float_array(A, "A", ndim=2)
-    n = A.shape[0]
-    A = as_float_array(A, "A", shape=(n, n))
-    B = as_float_array(B, "B", shape=(n, None))
-    C = as_float_array(C, "C", shape=(None, n))
-    G = as_float_array(G, "G", shape=(B.shape[1], C.shape[0]))
-    return A - B @ G @ C
+    ss = state_space(A, B, C)
+    G = as_float_array(G, "G", shape=(ss.n_inputs, ss.n_outputs))
+    return ss.A - ss.B @ G @ ss.C
 
 
 def is_stable(A: np.ndarray) -> bool:

@@ -19,6 +19,8 @@ import scipy.linalg
 from ident.model import StructuralModel
 from ident.validation import as_float_array
 
+from .statespace import state_space
+
 __all__ = [
     "TimeResponse",
     "default_time_step",
@@ -144,12 +146,9 @@ def initial_response(
     -------
     TimeResponse
     """
-    A = as_float_array(A, "A", ndim=2)
-    n = A.shape[0]
-    A = as_float_array(A, "A", shape=(n, n))
-    B = as_float_array(B, "B", shape=(n, None))
-    C = as_float_array(C, "C", shape=(None, n))
-    m, r = B.shape[1], C.shape[0]
+    ss = state_space(A, B, C)
+    A, B, C = ss.A, ss.B, ss.C
+    n, m, r = ss.n_states, ss.n_inputs, ss.n_outputs
     G = np.zeros((m, r)) if G is None else as_float_array(G, "G", shape=(m, r))
     x0 = as_float_array(x0, "x0", shape=(n,))
     Z = np.zeros((0, n)) if Z is None else as_float_array(Z, "Z", shape=(None, n))
