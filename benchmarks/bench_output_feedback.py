@@ -1,5 +1,9 @@
 """Benchmark: trust-region Newton against the Moerder-Calise iteration (the paper's algorithm).
 
+Newton (the default method) uses the exact Hessian from one eigendecomposition per iterate (no
+Lyapunov solves; column "newton eig"); its Lyapunov solves are the two of each gradient and one
+per trial gain.
+
 Both run to the same stopping rule (``g^T H0^-1 g <= rtol J``) in one process, on the paper's
 Q(a) problem and on random lightly damped modal systems of 10-400 states with 2-10 inputs and
 outputs. Reported per problem: Lyapunov solves, wall time, final J, and the cost of the Newton
@@ -92,6 +96,9 @@ def run(name, A, B, C, Q, R, X0, *, rtol, mc_seconds):
         "solves ratio MC/newton": mc.lyapunov_solves / newton.lyapunov_solves,
         "newton Schur": newton.schur_factorizations,
         "MC Schur": mc.schur_factorizations,
+        "newton eig": newton.eigendecompositions,
+        "newton iterations": newton.iterations,
+        "MC iterations": mc.iterations,
         "newton time [s]": t_newton,
         "MC time [s]": t_mc,
         "time ratio MC/newton": t_mc / t_newton,

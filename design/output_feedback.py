@@ -21,11 +21,18 @@ Eq. (55) term ``C^T G R G C`` is ``C^T G^T R G C``).
 Two methods:
 
 ``"newton"`` (default)
-    Trust-region Newton on the free gain entries. Steps come from Steihaug's truncated conjugate
-    gradients on the exact Hessian, whose products each cost two Lyapunov solves with the Schur form
-    already computed for the gradient. The conjugate gradients are preconditioned by the metric
-    ``H0[E] = 2 R E (C L C^T) + W o E`` -- the operator behind the Moerder-Calise step -- so that
-    the iteration does not depend on the units of inputs and outputs.
+    Trust-region Newton on ``log J`` over the free gain entries, with the exact Hessian. The
+    Hessian is assembled from one eigendecomposition of the closed loop's Schur factor, in which
+    the Lyapunov operator is diagonal, at a cost of ``O(n^2 (m^2 + r^2))`` on top of it: no
+    Lyapunov solve beyond the two of the gradient (:meth:`_Problem.hessian`). Each region's
+    subproblem is solved exactly (Moré-Sorensen, :func:`_trust_region_step`) in the metric
+    ``H0[E] = 2 R E (C L C^T) + W o E`` -- the operator behind the Moerder-Calise step -- so
+    that the iteration does not depend on the units of inputs and outputs. Newton on ``log J``
+    rather than ``J``: the same minimizer and, near it, the same steps, but twice as long
+    steps far from it, where ``J`` behaves like ``1 / damping``. A nearly defective closed loop
+    (eigenvectors too ill-conditioned) falls back to Steihaug's truncated conjugate gradients
+    on Hessian-vector products, each costing two Lyapunov solves on the Schur form already
+    computed for the gradient.
 ``"moerder-calise"``
     The paper's iteration (Eqs. 56-58; Moerder and Calise 1985): ``G <- G + alpha dG`` with
     ``dG`` from Eq. (57), ``alpha`` halved from 1 until ``A - BGC`` is stable and ``J`` decreases
@@ -49,7 +56,10 @@ D. D. Moerder and A. J. Calise, "Convergence of a numerical algorithm for calcul
 feedback gains", IEEE TAC 30(9), 1985.
 T. Steihaug, "The conjugate gradient method and trust regions in large scale optimization",
 SIAM J. Numer. Anal. 20(3), 1983.
-J. Nocedal and S. J. Wright, *Numerical Optimization*, 2nd ed., Springer, 2006, Algs. 4.1 and 7.2.
+J. J. Moré and D. C. Sorensen, "Computing a trust region step", SIAM J. Sci. Stat. Comput. 4(3),
+1983.
+J. Nocedal and S. J. Wright, *Numerical Optimization*, 2nd ed., Springer, 2006, Alg. 4.1,
+sec. 4.3 and Alg. 7.2.
 """
 
 from __future__ import annotations
@@ -60,6 +70,8 @@ from typing import Literal
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
+from scipy.linalg import lapack
 
 from ident.validation import (
     ShapeError,
@@ -110,6 +122,9 @@ class OutputFeedbackResult:
         Lyapunov equations solved (each one triangular Sylvester solve on a shared Schur form).
     schur_factorizations : int
         Real Schur factorizations of closed-loop matrices (one per trial gain).
+    eigendecompositions : int
+        Eigendecompositions of Schur factors, one per exact Hessian (Newton only;
+        :meth:`_Problem.hessian`).
     K : (n, n) ndarray
         Cost matrix of Eq. (55) at ``G``.
     L : (n, n) ndarray
@@ -134,6 +149,7 @@ class OutputFeedbackResult:
     iterations: int
     lyapunov_solves: int
     schur_factorizations: int
+    eigendecompositions: int
     K: np.ndarray
     L: np.ndarray
     gradient: np.ndarray
@@ -171,6 +187,7 @@ class _Point:
     g: np.ndarray | None = None  # gradient on the free entries
     H0: np.ndarray | None = None  # preconditioner on the free entries
     H0_chol: tuple | None = None
+    H: np.ndarray | None = None  # exact Hessian on the free entries (eigenbasis), if computed
 
 
 class _Problem:
@@ -184,6 +201,7 @@ class _Problem:
         self.idx = np.flatnonzero(free.ravel())
         self.lyapunov_solves = 0
         self.schur_factorizations = 0
+        self.eigendecompositions = 0
         # stable when the spectral abscissa is below -tiny * |A| (exactly 0 is not stable)
         self.stable_tol = 1e-13 * max(1.0, float(np.max(np.abs(A))))
 
@@ -259,6 +277,63 @@ class _Problem:
         HE = 2.0 * (self.R @ E @ S - self.B.T @ dK @ p.L @ self.C.T + p.N @ dL @ self.C.T)
         HE += self.W * E
         return HE.ravel()[self.idx]
+
+    def hessian(self, p: _Point) -> np.ndarray | None:
+        """Exact Hessian on the free entries, from one eigendecomposition of ``A - BGC``.
+
+        The Hessian is the bilinear form (``E``, ``F`` gain directions, ``S = C L C^T``)
+
+            ``H[F, E] = 2 <F, R E S> + h(F, E) + h(E, F) + <F, W o E>``,
+            ``h(F, E) = 2 <F, N dL(E) C^T>``,
+
+        where ``dL(E)`` solves ``Ac dL + dL Ac^T = B E C L + L C^T E^T B^T`` (the ``dK`` term of
+        :meth:`hessp` is ``h(E, F)`` by the adjoint identity
+        ``<X, Lo^-1(Y)> = <Lc^-1(X), Y>`` of the two Lyapunov operators). In the eigenbasis
+        ``Ac = V Lambda V^-1`` the Lyapunov operator is diagonal, ``Lc^-1`` multiplies
+        element-wise by ``Gamma_ij = 1 / (lambda_i + conj(lambda_j))``, and with
+        ``N~ = N V``, ``C~ = C V``, ``B~ = V^-1 B``, ``P = V^-1 L C^T``
+
+            ``h[(a,b),(c,d)] = 2 Re sum_ij Gamma_ij (N~_ai B~_ic conj(C~_bj P_jd)
+            + N~_ai P_id conj(C~_bj B~_jc))``,
+
+        two matrix products through ``Gamma``: ``O(n^2 (m^2 + r^2))`` after the
+        eigendecomposition, instead of ``2 m r`` Lyapunov solves for ``m r`` Hessian-vector
+        products. The eigenvectors come from the Schur form already computed (``T = V_T
+        Lambda V_T^-1``, ``V = U V_T``).
+
+        Returns ``None`` when the eigenvector matrix is too ill-conditioned for this to be
+        accurate (reciprocal condition number below 1e-8; a nearly defective closed loop), so
+        that the caller falls back to Hessian-vector products on the Schur form.
+        """
+        if p.H is not None:
+            return p.H
+        self.eigendecompositions += 1
+        T, U = p.schur.T, p.schur.U
+        lam, VT = scipy.linalg.eig(T, check_finite=False)
+        lu = scipy.linalg.lu_factor(VT, check_finite=False)
+        rcond, info = lapack.zgecon(lu[0], float(np.linalg.norm(VT, 1)), norm="1")
+        if info != 0 or not rcond > 1e-8:
+            return None
+        m, r = self.free.shape
+        n = T.shape[0]
+        Nt = (p.N @ U) @ VT  # N V, (m, n)
+        Ct = ((self.C @ U) @ VT).conj()  # conj(C V), (r, n)
+        rhs = U.T @ np.hstack([self.B, p.L @ self.C.T])
+        Y = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+        Bt, P = Y[:, :m], Y[:, m:]  # V^-1 B (n, m), V^-1 L C^T (n, r)
+        Gamma = 1.0 / (lam[:, None] + lam.conj()[None, :])
+        # first term: rows (a, c), columns (b, d)
+        X1 = (Nt[:, None, :] * Bt.T[None, :, :]).reshape(m * m, n)
+        Y1 = (Ct[:, None, :] * P.conj().T[None, :, :]).reshape(r * r, n)
+        h = (X1 @ Gamma @ Y1.T).reshape(m, m, r, r).transpose(0, 2, 1, 3)
+        # second term: rows (a, d), columns (b, c)
+        X2 = (Nt[:, None, :] * P.T[None, :, :]).reshape(m * r, n)
+        Y2 = (Ct[:, None, :] * Bt.conj().T[None, :, :]).reshape(r * m, n)
+        h = h + (X2 @ Gamma @ Y2.T).reshape(m, r, r, m).transpose(0, 2, 3, 1)
+        h = 2.0 * np.real(h).reshape(m * r, m * r)[np.ix_(self.idx, self.idx)]
+        H = self.metric(p.L, with_penalty=True) + h + h.T
+        p.H = 0.5 * (H + H.T)
+        return p.H
 
     def stationarity(self, p: _Point) -> float:
         """``g^T H0^-1 g / J``: predicted relative decrease of a full metric step.
@@ -447,6 +522,7 @@ def optimal_output_feedback(
         iterations=iterations,
         lyapunov_solves=problem.lyapunov_solves,
         schur_factorizations=problem.schur_factorizations,
+        eigendecompositions=problem.eigendecompositions,
         K=point.K / np.outer(d, d),
         L=point.L * np.outer(d, d),
         gradient=problem.to_gain(point.g),
@@ -494,25 +570,25 @@ def _moerder_calise(problem: _Problem, p: _Point, rtol: float, maxiter: int):
 class _SteihaugPath:
     """Preconditioned Steihaug-CG for ``min g.s + s.H s / 2`` subject to ``|s|_H0 <= radius``.
 
-    The CG iterates do not depend on the radius -- only where the path is cut does -- so the
-    path is kept: after a rejected step the smaller region is cut from the same path, with no
-    new Hessian products (Nocedal and Wright, Alg. 7.2, preconditioned).
+    ``H`` is given by its products (``hessp``). The CG iterates do not depend on the radius --
+    only where the path is cut does -- so the path is kept: after a rejected step the smaller
+    region is cut from the same path, with no new Hessian products (Nocedal and Wright,
+    Alg. 7.2, preconditioned).
     """
 
-    def __init__(self, problem: _Problem, p: _Point):
-        self.problem, self.p = problem, p
-        self.g = p.g
-        y = scipy.linalg.cho_solve(p.H0_chol, self.g)
-        self.z = [np.zeros_like(self.g)]
-        self.r = [self.g.copy()]  # r_k = g + H z_k, so z_k.H z_k = z_k.(r_k - g)
-        self.ry = [float(self.g @ y)]
+    def __init__(self, g: np.ndarray, hessp, H0: np.ndarray, H0_chol: tuple):
+        self.g, self.hessp, self.H0, self.H0_chol = g, hessp, H0, H0_chol
+        y = scipy.linalg.cho_solve(H0_chol, g)
+        self.z = [np.zeros_like(g)]
+        self.r = [g.copy()]  # r_k = g + H z_k, so z_k.H z_k = z_k.(r_k - g)
+        self.ry = [float(g @ y)]
         self.d = [-y]
         self.Hd: list[np.ndarray] = []
-        self.max_steps = max(2 * len(self.g), 10)
+        self.max_steps = max(2 * len(g), 10)
 
     def _extend(self) -> None:
         k = len(self.Hd)
-        Hd = self.problem.hessp(self.p, self.d[k])
+        Hd = self.hessp(self.d[k])
         self.Hd.append(Hd)
         dHd = float(self.d[k] @ Hd)
         if dHd <= 0:
@@ -520,7 +596,7 @@ class _SteihaugPath:
         alpha = self.ry[k] / dHd
         self.z.append(self.z[k] + alpha * self.d[k])
         self.r.append(self.r[k] + alpha * Hd)
-        y = scipy.linalg.cho_solve(self.p.H0_chol, self.r[-1])
+        y = scipy.linalg.cho_solve(self.H0_chol, self.r[-1])
         self.ry.append(float(self.r[-1] @ y))
         self.d.append(-y + (self.ry[-1] / self.ry[k]) * self.d[k])
 
@@ -529,7 +605,7 @@ class _SteihaugPath:
 
     def step(self, radius: float, forcing: float) -> tuple[np.ndarray, float]:
         """The step for this region and CG forcing term, and its ``s.H s``."""
-        M = self.p.H0
+        M = self.H0
         if self.ry[0] <= 0:
             return self._model(0)
         k = 0
@@ -553,38 +629,72 @@ class _SteihaugPath:
             k += 1
 
 
+class _LogModel:
+    """Quadratic model of ``log J`` at an accepted point, and its trust-region steps.
+
+    ``grad log J = g / J``, ``hess log J = H / J - (g / J)(g / J)^T``. With the exact Hessian
+    (:meth:`_Problem.hessian`) the region's subproblem is solved exactly
+    (:func:`_trust_region_step`); otherwise by Steihaug-CG on Hessian-vector products.
+    """
+
+    def __init__(self, problem: _Problem, p: _Point):
+        self.gl = p.g / p.J
+        H = problem.hessian(p)
+        if H is not None:
+            self.Hl = H / p.J - np.outer(self.gl, self.gl)
+            self.H0 = p.H0
+            self.path = None
+        else:
+            gl = self.gl
+
+            def hessp(v: np.ndarray) -> np.ndarray:
+                return problem.hessp(p, v) / p.J - gl * float(gl @ v)
+
+            self.path = _SteihaugPath(gl, hessp, p.H0, p.H0_chol)
+
+    def step(self, radius: float, forcing: float) -> tuple[np.ndarray, float]:
+        """Step ``s`` in the region ``|s|_H0 <= radius`` and the predicted decrease of log J."""
+        if self.path is None:
+            s, sHs = _trust_region_step(self.gl, self.Hl, self.H0, radius)
+        else:
+            s, sHs = self.path.step(radius, forcing)
+        return s, -(float(self.gl @ s) + 0.5 * sHs)
+
+
 def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
-    """Trust-region Newton-CG on the free entries (Nocedal and Wright, Alg. 4.1 with 7.2)."""
+    """Trust-region Newton on ``log J`` (Nocedal and Wright, Alg. 4.1, with sec. 4.3 or 7.2).
+
+    ``log J`` has the minimizer of ``J``, and near it the same Newton steps (its Hessian differs
+    by ``g g^T / J^2``, which vanishes there), so convergence stays quadratic. Far from it,
+    where ``J`` behaves like a sum of ``1 / damping`` terms, a Newton step on ``J`` moves only
+    a third of the way along each (``1/x``: ``x -> 1.5 x``) and one on ``log J`` doubles it.
+    """
     history = [p.J]
     problem.complete(p)
-    # First region: the metric (Moerder-Calise) step, but no longer than sqrt(J) in the H0
-    # norm -- beyond that the quadratic model would predict a decrease larger than J itself.
     if problem.stationarity(p) <= rtol:
         return p, 0, history, True, "stationarity below rtol"
-    radius = min(math.sqrt(problem.stationarity(p) * p.J), math.sqrt(p.J))
-    radius = max(radius, 1e-300)
-    path = _SteihaugPath(problem, p)
+    # First region: the metric (Moerder-Calise) step, |s|_H0 = sqrt(g^T H0^-1 g), but no
+    # longer than sqrt(J).
+    radius = max(min(math.sqrt(problem.stationarity(p) * p.J), math.sqrt(p.J)), 1e-300)
+    model = _LogModel(problem, p)
     for it in range(1, maxiter + 1):
         sigma = problem.stationarity(p)
         if sigma <= rtol:
             return p, it - 1, history, True, "stationarity below rtol"
-        s, sHs = path.step(radius, forcing=min(0.5, math.sqrt(sigma)))
-        predicted = -(float(p.g @ s) + 0.5 * sHs)
+        s, predicted = model.step(radius, forcing=min(0.5, math.sqrt(sigma)))
         trial = problem.point(problem.to_gain(problem.to_vector(p.G) + s))
         step_norm = math.sqrt(max(float(s @ p.H0 @ s), 0.0))
         if trial.schur is None or not predicted > 0:
             rho = -math.inf
         else:
-            rho = (p.J - trial.J) / predicted
+            rho = math.log(p.J / trial.J) / predicted
         if rho < 0.25:
             radius = 0.25 * step_norm
         elif rho > 0.75 and step_norm >= 0.99 * radius:
             radius = 2.0 * radius
         if rho > 1e-4:
-            if rho > 0.5 and sigma > 1e-2:
-                trial = _extrapolate(problem, p, s, trial)
             p = problem.complete(trial)
-            path = _SteihaugPath(problem, p)
+            model = _LogModel(problem, p)
             history.append(p.J)
         elif radius <= 1e-14 * math.sqrt(p.J):
             return p, it, history, False, "trust region collapsed (no decrease possible)"
@@ -594,21 +704,55 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     )
 
 
-def _extrapolate(problem: _Problem, p: _Point, s: np.ndarray, trial: _Point) -> _Point:
-    """Far from the optimum, try 2s, 4s, ... along a good Newton step while J keeps falling.
+def _trust_region_step(
+    g: np.ndarray, H: np.ndarray, H0: np.ndarray, radius: float
+) -> tuple[np.ndarray, float]:
+    """Exact minimizer of ``g.s + s.H s / 2`` subject to ``|s|_H0 <= radius``, and its ``s.H s``.
 
-    Far from the minimizer J behaves like a sum of 1 / damping terms, on which a Newton step
-    moves only part of the way; one doubling costs one Schur form and one solve, against several
-    solves for a new Newton step. Stops at the first doubling that does not lower J.
+    In the coordinates ``t = Lc^T s`` (``H0 = Lc Lc^T``) the region is a ball. With the
+    eigendecomposition ``Lc^-1 H Lc^-T = U diag(mu) U^T`` the solution is
+    ``t(lambda) = -U (U^T g~) / (mu + lambda)`` with the smallest ``lambda >= max(0, -mu_min)``
+    that puts it inside the ball (Moré and Sorensen 1983; Nocedal and Wright, sec. 4.3),
+    including the "hard case" where ``g~`` has no component along the lowest eigenvector.
+    The gain has at most ``m r`` free entries, so the dense eigendecomposition is cheap.
     """
-    theta = problem.to_vector(p.G)
-    best = trial
-    for k in range(1, 7):
-        candidate = problem.point(problem.to_gain(theta + 2.0**k * s))
-        if candidate.schur is None or not candidate.J < best.J:
-            break
-        best = candidate
-    return best
+    Lc = np.linalg.cholesky(H0)
+    gt = scipy.linalg.solve_triangular(Lc, g, lower=True)
+    Ht = scipy.linalg.solve_triangular(Lc, H, lower=True)
+    Ht = scipy.linalg.solve_triangular(Lc, Ht.T, lower=True)
+    mu, U = np.linalg.eigh(0.5 * (Ht + Ht.T))
+    gam = U.T @ gt
+
+    def coefficients(lam: float) -> np.ndarray:
+        return -gam / (mu + lam)
+
+    def finish(c: np.ndarray) -> tuple[np.ndarray, float]:
+        s = scipy.linalg.solve_triangular(Lc, U @ c, lower=True, trans="T")
+        return s, float(np.sum(mu * c * c))
+
+    if mu[0] > 0:
+        c = coefficients(0.0)
+        if np.linalg.norm(c) <= radius:
+            return finish(c)  # the Newton step lies inside the region
+    lo = max(0.0, -mu[0])
+    scale = max(1.0, float(np.max(np.abs(mu))))
+    lower = lo + 1e-14 * scale
+    if mu[0] > 0 and np.linalg.norm(coefficients(lower)) <= radius:
+        return finish(coefficients(lower))  # on the boundary to rounding
+    if mu[0] <= 0 and np.linalg.norm(coefficients(lower)) <= radius:
+        # hard case (to rounding): g~ has no component along the lowest eigenvector(s), so the
+        # pole at lambda = -mu_min does not reach the boundary; take lambda = -mu_min and move
+        # along the lowest eigenvector to the boundary, downhill on the linear term
+        near = mu - mu[0] <= 1e-12 * scale
+        c = np.where(near, 0.0, -gam / np.where(near, 1.0, mu + lo))
+        tau = math.sqrt(max(radius**2 - float(c @ c), 0.0))
+        c[0] = -tau if gam[0] > 0 else tau
+        return finish(c)
+    upper = max(lower, float(np.linalg.norm(gt)) / radius - mu[0]) * (1 + 1e-12) + 1e-300
+    lam = scipy.optimize.brentq(
+        lambda x: 1.0 / radius - 1.0 / float(np.linalg.norm(coefficients(x))), lower, upper,
+        xtol=1e-14 * max(upper, 1e-300), rtol=1e-12)
+    return finish(coefficients(lam))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from design.output_feedback import (
     NoStabilizingGainError,
     _balance,
     _Problem,
+    _trust_region_step,
     off_diagonal_penalty,
     optimal_output_feedback,
     output_feedback_cost,
@@ -113,6 +114,110 @@ def test_gradient_and_hessian_match_finite_differences():
     v = rng.standard_normal(6)
     Hv = prob.hessp(p, v)
     assert np.allclose(Hv, five_point(grad, v), rtol=1e-6, atol=1e-9 * np.abs(Hv).max())
+
+
+def test_eigenbasis_hessian_equals_hessian_vector_products():
+    """The exact Hessian (eigenbasis, no Lyapunov solves) against the Schur-form products,
+    with a penalty and a structure (held entries dropped)."""
+    rng = np.random.default_rng(11)
+    A, B, C = _random_modal_system(rng, 6, 3, 4)
+    n = A.shape[0]
+    W = off_diagonal_penalty(0.7, (3, 4))
+    free = np.ones((3, 4), dtype=bool)
+    free[0, 3] = free[2, 0] = False
+    prob = _Problem(*_balance(A, B, C, np.eye(n), np.eye(n)), 0.5 * np.eye(3), W, free)
+    p = prob.complete(prob.point(prob.to_gain(0.01 * rng.standard_normal(10))))
+    solves = prob.lyapunov_solves
+    H = prob.hessian(p)
+    assert prob.lyapunov_solves == solves  # no Lyapunov equation solved for it
+    assert prob.eigendecompositions == 1
+    H_products = np.column_stack([prob.hessp(p, e) for e in np.eye(10)])
+    # both are exact up to rounding in the transformations (cond(V) ~ 10 here): 1e-9 is
+    # thousands of times the measured 1e-12 and far below any modelling error
+    assert H.shape == (10, 10)
+    assert np.allclose(H, H.T, rtol=0, atol=1e-14 * np.abs(H).max())
+    assert np.allclose(H, H_products, rtol=0, atol=1e-9 * np.abs(H).max())
+
+
+def test_defective_closed_loop_falls_back_to_hessian_products():
+    """A closed loop with a Jordan block has no eigenbasis: the Hessian is refused (None),
+    and the Newton iteration uses Steihaug-CG on products there."""
+    A = np.array([[-1.0, 1.0], [0.0, -1.0]])  # defective: double eigenvalue, one eigenvector
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[1.0, 0.0]])
+    prob = _Problem(*_balance(A, B, C, np.eye(2), np.eye(2)), np.eye(1), np.zeros((1, 1)),
+                    np.ones((1, 1), dtype=bool))
+    p0 = prob.complete(prob.point(np.zeros((1, 1))))
+    assert prob.hessian(p0) is None
+    res = optimal_output_feedback(A, B, C, np.eye(2), np.eye(1), np.eye(2))
+    assert res.converged, res.message
+    assert res.lyapunov_solves > 2 * (res.iterations + 1)  # Hessian products were used
+    # the minimizer by a dense scan of the scalar gain, to the scan's resolution
+    grid = np.linspace(-0.99, 3.0, 4001)
+    J = [output_feedback_cost(A, B, C, np.eye(2), np.eye(1), np.eye(2), [[g]]) for g in grid]
+    assert abs(res.G[0, 0] - grid[int(np.argmin(J))]) <= 1e-3
+    assert res.J <= min(J)
+
+
+def test_exact_and_product_hessians_reach_the_same_minimizer(monkeypatch):
+    """Newton with the exact Hessian and with CG on products (eigenbasis refused) agree."""
+    Q = EX.Q["b"]
+    exact = optimal_output_feedback(EX.A, EX.B, EX.C, Q, R, X0)
+    monkeypatch.setattr(_Problem, "hessian", lambda self, p: None)
+    products = optimal_output_feedback(EX.A, EX.B, EX.C, Q, R, X0)
+    assert exact.converged and products.converged
+    assert exact.eigendecompositions > 0 and products.eigendecompositions == 0
+    # rtol 1e-10 on the predicted decrease: J agrees to ~1e-10, G to ~sqrt(1e-10) at worst
+    assert products.J == pytest.approx(exact.J, rel=1e-9)
+    assert np.allclose(products.G, exact.G, rtol=1e-4)
+
+
+def _check_trust_region_solution(g, H, M, radius, s, sHs):
+    """More-Sorensen conditions: (H + lam M) s = -g, lam >= 0, |s|_M <= radius,
+    lam (radius - |s|_M) = 0, H + lam M positive semidefinite."""
+    assert sHs == pytest.approx(float(s @ H @ s), rel=1e-10, abs=1e-12)
+    norm = float(np.sqrt(s @ M @ s))
+    assert norm <= radius * (1 + 1e-10)
+    # lam from the residual along M s (least squares), then every condition
+    Ms = M @ s
+    lam = float(-(g + H @ s) @ Ms / (Ms @ Ms)) if norm > 0 else 0.0
+    assert lam >= -1e-9 * np.abs(H).max()
+    assert np.allclose(H @ s + lam * Ms, -g, atol=1e-9 * (np.abs(g).max() + np.abs(H).max()))
+    if lam > 1e-9 * np.abs(H).max():
+        assert norm == pytest.approx(radius, rel=1e-9)
+    assert np.linalg.eigvalsh(H + lam * M).min() >= -1e-9 * np.abs(H).max()
+
+
+@pytest.mark.parametrize("kind", ["interior", "boundary", "indefinite", "hard"])
+def test_trust_region_subproblem_is_solved_exactly(kind):
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((5, 5))
+    M = X @ X.T + 5 * np.eye(5)  # the metric H0
+    Y = rng.standard_normal((5, 5))
+    Qo, _ = np.linalg.qr(Y)
+    Lc = np.linalg.cholesky(M)
+    if kind in ("interior", "boundary"):
+        mu = np.array([0.5, 1.0, 2.0, 3.0, 4.0])
+    else:
+        mu = np.array([-1.0, 0.5, 1.0, 2.0, 3.0])
+    H = Lc @ Qo @ np.diag(mu) @ Qo.T @ Lc.T
+    H = 0.5 * (H + H.T)
+    g = rng.standard_normal(5)
+    if kind == "hard":
+        # no gradient component along the lowest eigenvector (in the metric's coordinates)
+        gt = np.linalg.solve(Lc, g)
+        gt -= (Qo[:, 0] @ gt) * Qo[:, 0]
+        g = Lc @ gt
+    newton = np.linalg.solve(H, -g)
+    newton_norm = float(np.sqrt(newton @ M @ newton))
+    radius = {"interior": 2 * newton_norm, "boundary": 0.3 * newton_norm,
+              "indefinite": 0.5, "hard": 10.0}[kind]
+    s, sHs = _trust_region_step(g, H, M, radius)
+    _check_trust_region_solution(g, H, M, radius, s, sHs)
+    if kind == "interior":
+        assert np.allclose(s, newton, rtol=1e-12)
+    else:
+        assert float(np.sqrt(s @ M @ s)) == pytest.approx(radius, rel=1e-9)
 
 
 # -------------------------------------------------------------------------------- Table 5
