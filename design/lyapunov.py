@@ -1,8 +1,8 @@
 """Lyapunov equations of one closed-loop matrix, sharing one real Schur form.
 
 Each step of the output-feedback design (Eqs. 55-56) solves two Lyapunov equations with the same
-closed-loop matrix ``Ac = A - B G C``, and every Hessian-vector product of the Newton method two
-more. :class:`SchurLyapunov` factors ``Ac = U T U^T`` once (``T`` quasi-upper-triangular) and then
+closed-loop matrix ``Ac = A - B G C`` (and, when the Newton method falls back to Hessian-vector
+products, two more per product). :class:`SchurLyapunov` factors ``Ac = U T U^T`` once (``T`` quasi-upper-triangular) and then
 solves each equation with one triangular Sylvester solve (LAPACK ``trsyl``), so the Schur form --
 the expensive part -- is computed once per closed-loop matrix.
 
