@@ -7,14 +7,21 @@ Bad input (a :class:`ValueError`, including file errors raised as such) prints o
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 import ident.cli
 from ident.provenance import package_version
+
+if TYPE_CHECKING:
+    from ident.model import StructuralModel
+
+    from .innovations import InnovationsResult
 
 __all__ = ["build_parser", "main"]
 
@@ -81,6 +88,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     _add_run_command(subparsers)
     _add_sweep_command(subparsers)
     _add_spillover_command(subparsers)
+    _add_validate_command(subparsers)
 
 
 def _add_run_command(subparsers: argparse._SubParsersAction) -> None:
@@ -250,6 +258,269 @@ def _spillover(args: argparse.Namespace) -> int:
           f"gain margin {result.gain_margin[0]:.3g}..{result.gain_margin[1]:.3g}; "
           f"wrote {len(written)} files to {args.out}")
     return 0
+
+
+def _channel_list(text: str) -> tuple[str, ...]:
+    """``NAME,NAME,...`` (no empty names) for ``piezo validate --sensors/--references``."""
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected comma-separated channel names, got {text!r}")
+    return names
+
+
+def _measured_pair(text: str) -> tuple[str, str]:
+    """``LABEL=CHANNEL`` for ``piezo validate --measured``."""
+    label, sep, channel = (part.strip() for part in text.partition("="))
+    if not (sep and label and channel):
+        raise argparse.ArgumentTypeError(
+            f"--measured must be LABEL=CHANNEL (e.g. tip=v_tip), got {text!r}")
+    return label, channel
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _number(low: float, high: float, *, closed_low: bool = False):
+    """An argparse type: a finite number in ``(low, high)`` (``[low, high)`` if closed_low)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        inside = (low <= value if closed_low else low < value) and value < high
+        if not inside:
+            bracket = "[" if closed_low else "("
+            raise argparse.ArgumentTypeError(
+                f"expected a number in {bracket}{low:g}, {high:g}), got {text!r}")
+        return value
+    return parse
+
+
+def _add_validate_command(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "validate",
+        help="validate a model on a recording: are its Kalman filter's innovations white?",
+        description="Run the model's Kalman filter on the free decays of a recording (the "
+        "parts after each burst or impact, found from the reference channels) and test its "
+        "innovations: whiteness (Hosking's portmanteau test) and the normalized innovation "
+        "squared (NIS) against its chi-square interval. Writes the summary table, figures, "
+        "the virtual-sensing table (--measured) and a record with the inputs' SHA-256 into "
+        "--out. The exit status is 0 whether the model passes or fails (it is a report); "
+        "with --strict it is 1 when the model fails.",
+    )
+    p.add_argument("model", type=Path, help="model file (piezo beam -o, piezo identify -o)")
+    p.add_argument("recording", type=Path, help="MCAP recording (an impact or burst test)")
+    p.add_argument("--sensors", type=_channel_list, default=None, metavar="CH,CH",
+                   help="channels holding the model's sensor voltages, in its sensor order "
+                   "(default: the model's sensor labels, if the recording has them)")
+    p.add_argument("--references", type=_channel_list, default=None, metavar="CH,CH",
+                   help="excitation channels, to find the free decays (default: the "
+                   "recording's channels with role 'reference')")
+    p.add_argument("--measured", type=_measured_pair, action="append", default=[],
+                   metavar="LABEL=CHANNEL",
+                   help="a recovery label of the model and the channel measuring its velocity "
+                   "in m/s or rad/s (e.g. tip=v_tip), for virtual sensing; repeatable")
+    noise = p.add_mutually_exclusive_group(required=True)
+    noise.add_argument("--snr-db", type=_number(-math.inf, math.inf), default=None,
+                       help="signal-to-noise ratio of the sensor channels, dB (noise rms = "
+                       "channel rms x 10^(-snr/20))")
+    noise.add_argument("--noise-std", type=_ratios, default=None, metavar="V[,V]",
+                       help="sensor-noise standard deviation, V: one value, or one per sensor")
+    p.add_argument("--group", default=None, help="time group (default: the only one)")
+    p.add_argument("--lags", type=_positive_int, default=20,
+                   help="lags of the whiteness test (%(default)s)")
+    p.add_argument("--alpha", type=_number(0.0, 1.0), default=0.01,
+                   help="significance level of both tests (%(default)s)")
+    p.add_argument("--threshold", type=_number(0.0, 1.0), default=0.01,
+                   help="a reference is on above this fraction of its peak (%(default)s)")
+    p.add_argument("--settle", type=_number(0.0, math.inf, closed_low=True), default=0.005,
+                   help="margin left out around the excitation, s (%(default)s)")
+    p.add_argument("--strict", action="store_true",
+                   help="exit with status 1 when the model fails the test")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.set_defaults(func=_validate)
+
+
+_VIRTUAL_SENSING_FILES = ("virtual_sensing.csv", "virtual_sensing.md", "virtual_sensing.png")
+
+
+def _validate_channels(
+    model: StructuralModel, recording: Path, args: argparse.Namespace
+) -> tuple[str, tuple[str, ...], tuple[str, ...], dict[str, str], dict[str, str]]:
+    """Sensors, references and measured channels of ``piezo validate``, checked and defaulted.
+
+    Returns the group name, sensors, references, the measured mapping (label to channel) and
+    the measured channels' units (label to unit); raises ValueError naming the option (and what
+    to pass) when a channel is not in the recording's time group.
+    """
+    from ident.recording import Recording
+
+    with Recording(recording) as rec:
+        g = rec.group(args.group)
+        setup = rec.setup
+    where = f"time group {g.name!r} of {recording}"
+    available = f"(channels: {', '.join(g.channels)})"
+
+    def check(option: str, names: Sequence[str]) -> None:
+        missing = [n for n in names if n not in g.channels]
+        if missing:
+            raise ValueError(f"{option}: {', '.join(map(repr, missing))} not in {where} "
+                             f"{available}")
+        dup = sorted({n for n in names if list(names).count(n) > 1})
+        if dup:
+            raise ValueError(f"{option}: {', '.join(map(repr, dup))} given more than once")
+
+    if args.sensors is None:
+        sensors = tuple(model.sensor_labels)
+        if any(n not in g.channels for n in sensors):
+            raise ValueError(f"the model's sensors ({', '.join(sensors)}) are not all channels "
+                             f"of {where}; pass --sensors with the {model.n_sensors} channels "
+                             f"holding them, in the model's order {available}")
+    else:
+        sensors = args.sensors
+        check("--sensors", sensors)
+        if len(sensors) != model.n_sensors:
+            raise ValueError(f"--sensors must name {model.n_sensors} channels (the model's "
+                             f"sensors {', '.join(model.sensor_labels)}), got {len(sensors)}")
+    y_unit = model.units.get("y")
+    for n in sensors:
+        unit = setup.channel(n).unit
+        if y_unit is not None and unit != y_unit:
+            raise ValueError(f"sensor channel {n!r} is in {unit}, the model's sensor outputs "
+                             f"are in {y_unit} (the samples are not converted)")
+    if args.references is None:
+        references = tuple(c.name for c in setup.references if c.name in g.channels)
+        if not references:
+            raise ValueError(f"{where} has no channel with role 'reference'; pass --references "
+                             f"with the excitation channels {available}")
+    else:
+        references = args.references
+        check("--references", references)
+    measured, units = dict(args.measured), {}
+    labels = [label for label, _ in args.measured]
+    dup = sorted({label for label in labels if labels.count(label) > 1})
+    if dup:
+        raise ValueError(f"--measured: {', '.join(map(repr, dup))} given more than once")
+    for label, channel in measured.items():
+        if label not in model.recovery_labels:
+            raise ValueError(f"--measured: {label!r} is not a recovery label of the model "
+                             f"({', '.join(model.recovery_labels)})")
+        check("--measured", [channel])
+        unit = setup.channel(channel).unit
+        if unit not in ("m/s", "rad/s"):
+            raise ValueError(f"--measured {label}={channel}: the channel is in {unit}; the "
+                             "model's velocity estimates are in m/s or rad/s (the samples are "
+                             "not converted)")
+        units[label] = unit
+    return g.name, tuple(sensors), tuple(references), measured, units
+
+
+def _validate(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from ident.atomic import atomic_write_files
+    from ident.model import StructuralModel
+    from ident.provenance import provenance_record
+
+    from .innovations import innovations_from_recording, virtual_sensing_table
+    from .plots import figure_png, plot_innovation_autocorrelation, plot_nis, plot_virtual_sensing
+    from .tables import innovations_table, nis_blocks_table, render_table
+
+    model = StructuralModel.load(args.model)
+    group, sensors, references, measured, units = _validate_channels(model, args.recording,
+                                                                     args)
+    V = None
+    if args.noise_std is not None:
+        std = np.asarray(args.noise_std, dtype=float)
+        if std.size not in (1, model.n_sensors) or not np.all(np.isfinite(std) & (std > 0)):
+            raise ValueError(f"--noise-std must be one positive value or {model.n_sensors} (one "
+                             f"per sensor), V; got {','.join(f'{v:g}' for v in std)}")
+        V = np.diag(np.broadcast_to(std, (model.n_sensors,)) ** 2)
+    result, zm = innovations_from_recording(
+        model, args.recording, sensors=sensors, references=references, group=group,
+        measured=measured, V=V, snr_db=args.snr_db, threshold=args.threshold,
+        settle=args.settle, lags=args.lags, alpha=args.alpha,
+    )
+    summary = innovations_table(result)
+    files: dict[str, bytes] = {}
+    csv_text, md_text = render_table(summary, title=f"Innovations test of {args.model.name} "
+                                     f"on {args.recording.name}")
+    files["validation.csv"], files["validation.md"] = csv_text.encode(), md_text.encode()
+    tables = {"innovations test": summary}
+    vs = None
+    if measured:
+        # rms columns in each output's unit, named in the "unit" column
+        vs = virtual_sensing_table(result, zm).rename(columns={
+            "rms measured": "rms measured [unit]", "rms error": "rms error [unit]"})
+        vs.insert(1, "channel", list(measured.values()))
+        vs.insert(2, "unit", [units[label] for label in measured])
+        csv_text, md_text = render_table(vs, title="Virtual sensing: estimated against "
+                                         "measured velocity, on the samples used")
+        files["virtual_sensing.csv"], files["virtual_sensing.md"] = (csv_text.encode(),
+                                                                     md_text.encode())
+        tables["virtual sensing"] = vs
+    ax = plot_innovation_autocorrelation(result.whiteness)[0].axes
+    files["autocorrelation.png"] = figure_png(ax.figure)
+    ax = plot_nis(nis_blocks_table(result), result.nis_test)[0].axes
+    files["nis.png"] = figure_png(ax.figure)
+    if measured:
+        fig = Figure(figsize=(7.0, 2.6 * len(measured) + 0.6), layout="constrained")
+        for i, ax in enumerate(fig.subplots(len(measured), 1, squeeze=False)[:, 0]):
+            plot_virtual_sensing(result, zm, output=i, segment=0, duration=0.1,
+                                 unit=units[result.z_labels[i]], ax=ax)
+        files["virtual_sensing.png"] = figure_png(fig)
+    w, nt = result.whiteness, result.nis_test
+    first = next(a for a, b in result.segments if result.used[a:b].any())
+    noise = ({"snr_db": args.snr_db} if V is None
+             else {"noise_std [V]": np.sqrt(np.diag(V)).tolist()})
+    record = provenance_record({"model": args.model, "recording": args.recording}, **{
+        "command": "piezo validate", "model provenance": model.provenance_dict(),
+        "group": group, "sensors": list(sensors), "references": list(references),
+        "measured": measured, "noise": noise, "lags": args.lags, "alpha": args.alpha,
+        "threshold": args.threshold, "settle [s]": args.settle,
+        "skip [samples]": int(np.argmax(result.used[first:])),
+        "segments": [list(seg) for seg in result.segments],
+        "whiteness": {"Q": w.statistic, "dof": w.dof, "p_value": w.p_value, "white": w.white,
+                      "n_samples": w.n_samples},
+        "nis": {"mean": nt.mean, "dof": nt.dof, "interval": list(nt.interval),
+                "consistent": nt.consistent},
+        "passed": result.passed,
+        "virtual sensing": None if vs is None else vs.to_dict(orient="records"),
+    })
+    record["files"] = [*files, "validation.json"]
+    files["validation.json"] = (json.dumps(record, indent=2, sort_keys=True) + "\n").encode()
+    written = atomic_write_files(args.out, files, stale=_VIRTUAL_SENSING_FILES)
+    _print_tables(tables)
+    print()
+    print(_verdict(result))
+    print(f"wrote {len(written)} files to {args.out}")
+    return 1 if args.strict and not result.passed else 0
+
+
+def _verdict(result: InnovationsResult) -> str:
+    """The one line ``piezo validate`` ends with: does the model pass, and why not."""
+    w, nt = result.whiteness, result.nis_test
+    if result.passed:
+        return (f"model passes the innovations test (white: p = {w.p_value:.3g} >= alpha = "
+                f"{w.alpha:g}; NIS mean {nt.mean:.4g} in [{nt.interval[0]:.4g}, "
+                f"{nt.interval[1]:.4g}])")
+    reasons = []
+    if not w.white:
+        reasons.append(f"innovations not white, p = {w.p_value:.3g} < alpha = {w.alpha:g}")
+    if not nt.consistent:
+        reasons.append(f"NIS mean {nt.mean:.4g} outside [{nt.interval[0]:.4g}, "
+                       f"{nt.interval[1]:.4g}]")
+    return f"model fails the innovations test ({'; '.join(reasons)})"
 
 
 def _design(args: argparse.Namespace) -> int:

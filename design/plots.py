@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import io
 import os
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pandas as pd
@@ -21,7 +21,18 @@ from ident.validation import check_choice
 
 from .simulation import TimeResponse
 
-__all__ = ["figure_png", "plot_damping", "plot_response", "save_figure"]
+if TYPE_CHECKING:
+    from .innovations import InnovationsResult, NISTest, WhitenessTest
+
+__all__ = [
+    "figure_png",
+    "plot_damping",
+    "plot_innovation_autocorrelation",
+    "plot_nis",
+    "plot_response",
+    "plot_virtual_sensing",
+    "save_figure",
+]
 
 _QUANTITIES = ("z", "y", "u")
 _YLABEL = {"z": "{label}", "y": "sensor output {label} [V]", "u": "actuator input {label} [V]"}
@@ -118,3 +129,141 @@ def figure_png(fig: Figure, *, dpi: int = 150) -> bytes:
 def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> None:
     """Save ``fig`` as PNG (atomically: rendered in memory, then renamed into place)."""
     atomic_write_bytes(path, figure_png(fig, dpi=dpi))
+
+
+def plot_innovation_autocorrelation(
+    whiteness: WhitenessTest, *, ax: Axes | None = None
+) -> list[Line2D]:
+    """Normalized innovation autocorrelation ``rho(j)`` against lag, with its confidence band.
+
+    Parameters
+    ----------
+    whiteness : WhitenessTest
+        :attr:`design.innovations.InnovationsResult.whiteness`.
+    ax : matplotlib.axes.Axes, optional, keyword-only
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        ``rho(j)``, then the upper and lower band ``+-z_{1-alpha/2} / sqrt(N r)``.
+    """
+    ax = _axes(ax)
+    lags = np.arange(1, whiteness.lags + 1)
+    rho = np.asarray(whiteness.autocorrelation)
+    ax.vlines(lags, 0.0, rho, color="tab:blue", lw=1)
+    (line,) = ax.plot(lags, rho, "o", color="tab:blue", ms=4, label="rho(j)")
+    level = f"{100 * (1 - whiteness.alpha):g} % band"
+    upper = ax.axhline(whiteness.bound, color="tab:red", ls="--", lw=1, label=level)
+    lower = ax.axhline(-whiteness.bound, color="tab:red", ls="--", lw=1)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("lag j [samples]")
+    ax.set_ylabel("normalized autocorrelation rho(j) [-]")
+    ax.set_title(f"Q = {whiteness.statistic:.4g}, dof = {whiteness.dof}, "
+                 f"p = {whiteness.p_value:.3g} ({'white' if whiteness.white else 'not white'} "
+                 f"at alpha = {whiteness.alpha:g})", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return [line, upper, lower]
+
+
+def plot_nis(table: pd.DataFrame, nis: NISTest, *, ax: Axes | None = None) -> list[Line2D]:
+    """Normalized innovation squared over time (block means) with each block's interval.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        From :func:`design.tables.nis_blocks_table`.
+    nis : NISTest
+        The test over all samples (its mean, interval and ``r`` are drawn and named).
+    ax : matplotlib.axes.Axes, optional, keyword-only
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        Per segment the block means, then its lower and upper interval; last the expected
+        value ``r``.
+    """
+    for col in ("segment", "t [s]", "NIS mean [-]", "NIS low [-]", "NIS high [-]"):
+        if col not in table.columns:
+            raise ValueError(f"the table has no column {col!r} (from nis_blocks_table)")
+    ax = _axes(ax)
+    lines = []
+    for k, (_, part) in enumerate(table.groupby("segment", sort=True)):
+        t = part["t [s]"].to_numpy(float)
+        (mean,) = ax.plot(t, part["NIS mean [-]"], ".-", color="tab:blue", lw=0.8, ms=3,
+                          label="block mean" if k == 0 else None)
+        (lo,) = ax.plot(t, part["NIS low [-]"], "--", color="tab:red", lw=0.8,
+                        label="block interval" if k == 0 else None)
+        (hi,) = ax.plot(t, part["NIS high [-]"], "--", color="tab:red", lw=0.8)
+        lines += [mean, lo, hi]
+    lines.append(ax.axhline(nis.dof, color="k", lw=0.6, label=f"r = {nis.dof}"))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("NIS nu^T S^-1 nu [-]")
+    ax.set_title(f"mean {nis.mean:.4g} over {nis.n_samples} samples, interval "
+                 f"[{nis.interval[0]:.4g}, {nis.interval[1]:.4g}] "
+                 f"({'consistent' if nis.consistent else 'not consistent'})", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return lines
+
+
+def plot_virtual_sensing(
+    result: InnovationsResult,
+    measured: np.ndarray,
+    *,
+    output: int = 0,
+    segment: int = 0,
+    duration: float | None = None,
+    unit: str = "m/s",
+    ax: Axes | None = None,
+) -> list[Line2D]:
+    """An estimated extra output (e.g. the tip velocity) against the measured one, one segment.
+
+    Parameters
+    ----------
+    result : InnovationsResult
+        With the extra outputs ``z`` (:func:`design.innovations.innovations_test`, ``Z``).
+    measured : (N, p) array_like
+        The measured outputs, in the order of ``result.z_labels``.
+    output : int, keyword-only
+        Column of ``z``.
+    segment : int, keyword-only
+        Index into ``result.segments``.
+    duration : float, optional, keyword-only
+        Only the segment's first ``duration`` seconds (default: all of it).
+    unit : str, keyword-only
+        Unit of the output, for the axis label.
+    ax : matplotlib.axes.Axes, optional, keyword-only
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        Measured, then estimated.
+    """
+    measured = np.asarray(measured, dtype=float)
+    if measured.shape != result.z.shape:
+        raise ValueError(f"measured must have shape {result.z.shape}, got {measured.shape}")
+    if not 0 <= output < result.z.shape[1]:
+        raise ValueError(f"output must be in [0, {result.z.shape[1]}), got {output}")
+    if not 0 <= segment < len(result.segments):
+        raise ValueError(f"segment must be in [0, {len(result.segments)}), got {segment}")
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    ax = _axes(ax)
+    a, b = result.segments[segment]
+    if duration is not None:
+        b = min(b, a + max(2, round(duration / result.dt)))
+    t = np.arange(a, b) * result.dt
+    label = result.z_labels[output]
+    (m_line,) = ax.plot(t, measured[a:b, output], color="tab:gray", lw=1.2, label="measured")
+    (e_line,) = ax.plot(t, result.z[a:b, output], color="tab:blue", lw=0.7,
+                        label="estimated (Kalman filter)")
+    first = np.flatnonzero(result.used[a:b])
+    if first.size:
+        ax.axvline(t[first[0]], color="k", lw=0.6, ls=":")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{label} velocity [{unit}]")
+    ax.set_title(f"{label}: segment {segment + 1} of {len(result.segments)}", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return [m_line, e_line]

@@ -8,15 +8,22 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+import scipy.stats
 
 from ident.atomic import atomic_write_text
+
+if TYPE_CHECKING:
+    from .innovations import InnovationsResult
 
 __all__ = [
     "flatten_columns",
     "gain_comparison",
+    "innovations_table",
+    "nis_blocks_table",
     "paper_comparison",
     "render_table",
     "write_table",
@@ -125,3 +132,75 @@ def write_table(
     atomic_write_text(csv_path, csv_text)
     atomic_write_text(md_path, md_text)
     return csv_path, md_path
+
+
+def innovations_table(result: InnovationsResult) -> pd.DataFrame:
+    """The innovations test of a model (:mod:`design.innovations`) in one row.
+
+    Parameters
+    ----------
+    result : InnovationsResult
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row: ``Q [-]`` (Hosking's portmanteau statistic), ``dof``, ``p-value [-]``,
+        ``white`` (``p >= alpha``), ``NIS mean [-]`` with its two-sided interval ``NIS low [-]``,
+        ``NIS high [-]``, ``consistent`` (mean inside), ``passed`` (both), ``lags``,
+        ``alpha [-]``, ``samples used``, ``time used [s]`` and ``segments`` (free decays
+        filtered).
+    """
+    w, nis = result.whiteness, result.nis_test
+    return pd.DataFrame([{
+        "Q [-]": w.statistic,
+        "dof": w.dof,
+        "p-value [-]": w.p_value,
+        "white": w.white,
+        "NIS mean [-]": nis.mean,
+        "NIS low [-]": nis.interval[0],
+        "NIS high [-]": nis.interval[1],
+        "consistent": nis.consistent,
+        "passed": result.passed,
+        "lags": w.lags,
+        "alpha [-]": w.alpha,
+        "samples used": w.n_samples,
+        "time used [s]": w.n_samples * result.dt,
+        "segments": len(result.segments),
+    }])
+
+
+def nis_blocks_table(result: InnovationsResult, *, block: int = 200) -> pd.DataFrame:
+    """The normalized innovation squared averaged over blocks of samples, with intervals.
+
+    Every contiguous run of used samples is split into nearly equal blocks of about ``block``
+    samples; each block's mean NIS lies, for a consistent filter, in the two-sided ``1 - alpha``
+    interval ``chi^2_{alpha/2, 1-alpha/2}(n r) / n`` of its ``n`` samples (``r`` sensors, the
+    level of ``result``'s tests).
+
+    Parameters
+    ----------
+    result : InnovationsResult
+    block : int, keyword-only
+        Samples per block (runs shorter than that are one block).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per block: ``segment`` (from 1), ``t [s]`` (block centre, from the record's
+        first sample), ``samples``, ``NIS mean [-]``, ``NIS low [-]``, ``NIS high [-]``.
+    """
+    if isinstance(block, bool) or not isinstance(block, int) or block < 1:
+        raise ValueError(f"block must be a positive integer, got {block!r}")
+    r, alpha = result.nis_test.dof, result.whiteness.alpha
+    used = np.concatenate([[False], result.used, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(used))
+    rows = []
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        for idx in np.array_split(np.arange(a, b), max(1, round((b - a) / block))):
+            n = idx.size
+            lo, hi = scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], n * r) / n
+            rows.append({"segment": k + 1, "t [s]": float(np.mean(idx)) * result.dt,
+                         "samples": n, "NIS mean [-]": float(np.mean(result.nis[idx])),
+                         "NIS low [-]": float(lo), "NIS high [-]": float(hi)})
+    return pd.DataFrame(rows, columns=["segment", "t [s]", "samples", "NIS mean [-]",
+                                       "NIS low [-]", "NIS high [-]"])
