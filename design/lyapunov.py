@@ -2,9 +2,10 @@
 
 Each step of the output-feedback design (Eqs. 55-56) solves two Lyapunov equations with the same
 closed-loop matrix ``Ac = A - B G C`` (and, when the Newton method falls back to Hessian-vector
-products, two more per product). :class:`SchurLyapunov` factors ``Ac = U T U^T`` once (``T`` quasi-upper-triangular) and then
-solves each equation with one triangular Sylvester solve (LAPACK ``trsyl``), so the Schur form --
-the expensive part -- is computed once per closed-loop matrix.
+products, two more per product). :class:`SchurLyapunov` factors ``Ac = U T U^T`` once (``T``
+quasi-upper-triangular) and then solves each equation with one triangular Sylvester solve
+(LAPACK ``trsyl``), so the Schur form -- the expensive part -- is computed once per closed-loop
+matrix.
 
 References
 ----------

@@ -5,7 +5,9 @@ The test runs a linear model (a :class:`~ident.model.StructuralModel`, or state-
 
 1. excitation at the references, frame by frame: an impact hammer (a half-sine force pulse),
    or the shaker / piezo-actuator signals ``random`` (continuous band-limited Gaussian noise),
-   ``burst`` (band-limited noise in the first part of each frame, then silence) and ``chirp``
+   ``burst`` (band-limited noise switched on for the first part of each frame, with
+   raised-cosine edges, then silence: the generator's output is zero, and the rest of the frame a
+   free decay) and ``chirp``
    (a linear sweep in the first part of each frame); impacts and chirps drive one reference per
    frame in turn, noise drives all references at once with independent signals;
 2. the exact continuous-time response: each frame (each whole record for ``random``) is treated
@@ -297,6 +299,7 @@ def simulate_test(
     band: tuple[float, float] | None = None,
     amplitude: float = 1.0,
     burst_fraction: float = 0.25,
+    burst_taper: float = 0.01,
     impact_duration: float = 5e-4,
     pretrigger: float = 0.01,
     snr_db: float | None = None,
@@ -330,6 +333,11 @@ def simulate_test(
         RMS of noise, amplitude of chirps, peak of impacts (input units).
     burst_fraction : float, keyword-only
         Excited part of a burst or chirp frame.
+    burst_taper : float, keyword-only
+        Raised-cosine edges [s] of the burst gate (0: switched hard). Band-limited noise over
+        the whole frame is multiplied by the gate, so the excitation is exactly zero after the
+        burst; the taper keeps the gate's own spectrum (its spread beyond the band edges, and
+        the ringing of a hard switch between samples) small. Default 10 ms.
     impact_duration : float, keyword-only
         Half-sine pulse length [s] (a hard hammer tip is 0.2-1 ms).
     pretrigger : float, keyword-only
@@ -370,6 +378,9 @@ def simulate_test(
         raise ValueError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2}, got {band}")
     if not 0 < burst_fraction < 1:
         raise ValueError(f"burst_fraction must be in (0, 1), got {burst_fraction}")
+    if not (np.isfinite(burst_taper) and 0 <= burst_taper <= 0.5 * burst_fraction * N / fs):
+        raise ValueError(f"burst_taper must be in [0, burst_fraction * frame_length / 2] = "
+                         f"[0, {0.5 * burst_fraction * N / fs:g}] s, got {burst_taper!r}")
     aa_cutoff = 0.45 * fs if aa_cutoff is None else float(aa_cutoff)
     rng = np.random.default_rng(seed)
     m = len(system.inputs)
@@ -394,6 +405,13 @@ def simulate_test(
 
     t = np.arange(N) / fs
     nb = round(burst_fraction * N)
+    gate = np.zeros(N)
+    gate[:nb] = 1.0
+    nt = round(burst_taper * fs)
+    if nt > 0:
+        edge = 0.5 * (1.0 - np.cos(np.pi * (np.arange(nt) + 0.5) / nt))
+        gate[:nt] = edge
+        gate[nb - nt:nb] = edge[::-1]
     frames = []
     if excitation == "random":
         n_total = (n_avg + 1) * N // 2
@@ -408,8 +426,8 @@ def simulate_test(
         for k in range(n_avg):
             u = np.zeros((N, m))
             if excitation == "burst":
-                U = band_limit(np.fft.rfft(rng.standard_normal((nb, m)), n=N, axis=0), f)
-                u = np.fft.irfft(U, n=N, axis=0)
+                U = band_limit(np.fft.rfft(rng.standard_normal((N, m)), axis=0), f)
+                u = np.fft.irfft(U, n=N, axis=0) * gate[:, None]
                 u *= amplitude / np.sqrt(np.mean(u[:nb] ** 2, axis=0))
                 rest = (N - nb) / fs
             elif excitation == "chirp":
@@ -437,6 +455,7 @@ def simulate_test(
     settings: dict[str, Any] = {
         "excitation": excitation, "fs": fs, "frame_length": frame_length, "n_averages": n_avg,
         "band": [lo, hi], "amplitude": amplitude, "burst_fraction": burst_fraction,
+        "burst_taper": burst_taper,
         "impact_duration": impact_duration, "pretrigger": pretrigger, "snr_db": snr_db,
         "aa_cutoff": aa_cutoff, "aa_order": aa_order, "adc_bits": adc_bits,
         "headroom": headroom, "seed": seed, "frame_samples": N,

@@ -15,10 +15,11 @@ import pandas as pd
 import pytest
 
 from design.analysis import modal_properties
+from design.innovations import innovations_from_recording
 from design.output_feedback import optimal_output_feedback
 from design.paper import load_paper_example
 from design.workflow import run_workflow, write_workflow
-from ident import StructuralModel
+from ident import StructuralModel, build_model, load_description
 from ident.identification import identify
 
 BAND = {"fmin": 10.0, "fmax": 3900.0}  # the README command's band
@@ -44,7 +45,7 @@ def test_identified_modes_match_the_truth(shipped, workflow):
     true = modal_properties(truth.state_space()[0])
     f_err = identified["omega [rad/s]"] / true["omega [rad/s]"] - 1
     z_err = identified["zeta [-]"] / true["zeta [-]"] - 1
-    # acceptance: 0.1 % and 10 % (measured on this recording: 1.6e-5 and 0.3 %)
+    # acceptance: 0.1 % and 10 % (measured on this recording: 7.4e-5 and 0.15 %)
     assert np.abs(f_err).max() < 1e-3
     assert np.abs(z_err).max() < 0.10
 
@@ -59,9 +60,24 @@ def test_gain_designed_on_the_identified_model_works_on_the_truth(shipped, workf
     reference = modal_properties(At - Bt @ G_truth @ Ct)
     f_err = on_truth["omega [rad/s]"] / reference["omega [rad/s]"] - 1
     z_err = on_truth["zeta [-]"] / reference["zeta [-]"] - 1
-    # acceptance: 1 % and 10 % (measured: 6e-10 and 0.04 %)
+    # acceptance: 1 % and 10 % (measured: 8e-11 and 0.015 %)
     assert np.abs(f_err).max() < 0.01
     assert np.abs(z_err).max() < 0.10
+
+
+def test_identified_model_passes_the_innovations_test_and_the_a_priori_fails(shipped, workflow):
+    """Model validation on the shipped recording's free decays (the parts of each frame after
+    the burst): the identified model's Kalman filter leaves white innovations with a consistent
+    NIS (measured p = 0.72, NIS mean 1.989 in [1.981, 2.019]); the a-priori model, 16 % off in
+    its first frequency, does not (NIS mean 132)."""
+    rec, beam, _ = shipped
+    kw = {"sensors": ("pair1_sensor", "pair2_sensor"),
+          "references": ("pair1_actuator", "pair2_actuator"), "snr_db": 40.0}
+    identified, _ = innovations_from_recording(workflow.identification.model, rec, **kw)
+    assert identified.passed, (identified.whiteness, identified.nis_test)
+    assert len(identified.segments) == 6  # one free decay per frame
+    a_priori, _ = innovations_from_recording(build_model(load_description(beam)), rec, **kw)
+    assert not a_priori.whiteness.white and not a_priori.nis_test.consistent
 
 
 def test_modal_scaling_is_what_makes_the_design_transfer(shipped):
@@ -72,7 +88,7 @@ def test_modal_scaling_is_what_makes_the_design_transfer(shipped):
     B_true = truth.state_space()[1]
     err = [np.linalg.norm(m.state_space()[1] - B_true) / np.linalg.norm(B_true)
            for m in (unscaled, scaled)]
-    assert err[0] > 0.1 and err[1] < 0.01  # measured: 0.24 and 4e-4
+    assert err[0] > 0.1 and err[1] < 0.01  # measured: 0.26 and 2.3e-4
 
 
 def test_report_shows_table6_beside_the_regenerated(workflow, tmp_path):

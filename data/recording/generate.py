@@ -12,7 +12,8 @@
 3. The truth keeps only the accelerometer rows of its recovery matrix (what the test measures)
    and is saved as ``truth_model.npz``.
 4. A virtual modal test (:func:`ident.virtual_test.simulate_test`): burst random excitation of
-   the two piezo actuators, 6 frames of 2 s at 8192 Hz, responses of the two piezo sensors and
+   the two piezo actuators (on for the first quarter of each frame, 10 ms raised-cosine edges,
+   then off), 6 frames of 2 s at 8192 Hz, responses of the two piezo sensors and
    the seven accelerometers' velocities, 40 dB SNR on every channel, anti-alias filter, 24-bit
    ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it).
 
@@ -63,6 +64,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     # the recording's creation time is the data set's date, so the files are reproducible
     os.environ["SOURCE_DATE_EPOCH"] = str(SOURCE_DATE_EPOCH)
+    args.out.mkdir(parents=True, exist_ok=True)
     truth = truth_model()
     truth.save(args.out / "truth_model.npz")
     sim = simulate_test(truth, snr_db=args.snr_db, seed=args.seed,

@@ -86,6 +86,34 @@ def test_reproducible_from_the_seed(paper_system):
     assert not np.array_equal(a.data, c.data)
 
 
+@pytest.mark.parametrize("band", [(5.0, 3000.0), (5.0, 3900.0)])
+def test_burst_is_silent_after_the_gate(paper_system, band):
+    """After the burst the generator is off: 5 ms after the gate the measured reference is
+    below 1e-3 of the burst RMS, also when the band reaches past the anti-alias cutoff (3686
+    Hz here), i.e. far below a 40 dB noise floor (1e-2). Measured: 3e-6 to 1.6e-5 for a
+    3 kHz band, 2e-4 to 2.9e-4 for 3.9 kHz (over seeds 4-6); the floor is the Nyquist line,
+    which the simulation keeps empty, and the gate's spectrum reaches it more as the band nears
+    fs / 2. Band-limiting a zero-padded burst instead (the generator before this test) left
+    0.07-0.5 of the RMS ringing through the silent part."""
+    fs, T = 8192.0, 1.0
+    test = simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T,
+                         n_averages=2, band=band, snr_db=None, adc_bits=None, seed=4)
+    N, nb = test.frame_length, round(0.25 * test.frame_length)
+    settle = round(0.005 * fs)
+    for k in range(2):
+        frame = test.references[k * N:(k + 1) * N]
+        rms = np.sqrt(np.mean(frame[:nb] ** 2, axis=0))
+        silent = np.abs(frame[nb + settle:]).max(axis=0)
+        assert np.all(silent < 1e-3 * rms)
+    # the taper is in the record; a hard gate (taper 0) is allowed, a too long one is refused
+    assert test.settings["burst_taper"] == 0.01
+    simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T, n_averages=1,
+                  burst_taper=0.0, snr_db=None)
+    with pytest.raises(ValueError, match="burst_taper must be in"):
+        simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T, n_averages=1,
+                      burst_taper=0.2)
+
+
 def test_noise_has_the_stated_snr(paper_system):
     kw = {"excitation": "burst", "n_averages": 2, "frame_length": 1.0, "adc_bits": None,
           "seed": 6}
