@@ -15,6 +15,7 @@ The reference iteration gets a budget (``--mc-seconds``); when it runs out the r
 gives the J it had reached.
 
 Run:  python benchmarks/bench_output_feedback.py [--sizes 10 50 100 200 400] [--mc-seconds 120]
+          [--seeds 10]   (the distribution of the ratio over more random systems)
 
 BLAS runs single-threaded (set here before numpy loads, unless the caller set it): the machines
 are shared, and threaded BLAS fighting other processes made the timings noisy by 10x.
@@ -117,6 +118,9 @@ def main(argv=None) -> int:
     parser.add_argument("--rtol", type=float, default=1e-10)
     parser.add_argument("--rho", type=float, nargs="+", default=[1.0, 1e-2],
                         help="input weights R = rho I of the random problems")
+    parser.add_argument("--seeds", type=int, default=0,
+                        help="also run this many more random systems per size and R (seeds "
+                        "1000 + k) and summarize the solve ratios: min, median, max")
     args = parser.parse_args(argv)
 
     rows = []
@@ -137,7 +141,38 @@ def main(argv=None) -> int:
         print(table.to_string(index=False))
     print()
     print(table.to_markdown(index=False, floatfmt=".4g"))
+    if args.seeds > 0:
+        print()
+        print(seed_summary(args.sizes, args.rho, args.seeds, io, rtol=args.rtol,
+                           mc_seconds=args.mc_seconds).to_markdown(index=False, floatfmt=".3g"))
     return 0
+
+
+def seed_summary(sizes, rhos, seeds: int, io, *, rtol: float, mc_seconds: float) -> pd.DataFrame:
+    """Solve ratios over ``seeds`` random systems per size and R: how typical one seed is.
+
+    ``MC solves min`` shows how easy the easiest problem was for the reference: a method that
+    needs the cost and gradient at its final gain (two solves) cannot be 10x below a reference
+    that converges in fewer than 20.
+    """
+    rows = []
+    for n in sizes:
+        m = io.get(n, max(2, min(10, n // 40)))
+        for rho in rhos:
+            runs = [run(f"n={n}", *modal_system(n, m, seed=1000 + k, rho=rho), rtol=rtol,
+                        mc_seconds=mc_seconds) for k in range(seeds)]
+            ratio = np.array([r["solves ratio MC/newton"] for r in runs])
+            rows.append({
+                "n": n, "m=r": m, "R": f"{rho:g} I", "seeds": seeds,
+                "ratio min": ratio.min(), "ratio median": float(np.median(ratio)),
+                "ratio max": ratio.max(), "seeds >= 10x": int(np.sum(ratio >= 10)),
+                "newton solves max": max(r["newton solves"] for r in runs),
+                "MC solves min": min(r["MC solves"] for r in runs),
+                "max (J_MC - J_newton)/J_newton": max(r["(J_MC - J_newton)/J_newton"]
+                                                      for r in runs),
+            })
+            print(rows[-1], file=sys.stderr, flush=True)
+    return pd.DataFrame(rows)
 
 
 if __name__ == "__main__":
