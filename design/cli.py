@@ -510,16 +510,19 @@ def _validate(args: argparse.Namespace) -> int:
 def _verdict(result: InnovationsResult) -> str:
     """The one line ``piezo validate`` ends with: does the model pass, and why not."""
     w, nt = result.whiteness, result.nis_test
+    p = f"p = {w.p_value:.3g}" if w.p_value > 0 else "p < 1e-300"
     if result.passed:
-        return (f"model passes the innovations test (white: p = {w.p_value:.3g} >= alpha = "
+        return (f"model passes the innovations test (white: {p} >= alpha = "
                 f"{w.alpha:g}; NIS mean {nt.mean:.4g} in [{nt.interval[0]:.4g}, "
                 f"{nt.interval[1]:.4g}])")
     reasons = []
     if not w.white:
-        reasons.append(f"innovations not white, p = {w.p_value:.3g} < alpha = {w.alpha:g}")
+        reasons.append(f"innovations not white, {p} < alpha = {w.alpha:g}")
     if not nt.consistent:
+        scale = math.sqrt(nt.mean / result.innovations.shape[1])
         reasons.append(f"NIS mean {nt.mean:.4g} outside [{nt.interval[0]:.4g}, "
-                       f"{nt.interval[1]:.4g}]")
+                       f"{nt.interval[1]:.4g}]: innovations {100 * abs(scale - 1):.3g} % "
+                       f"{'larger' if scale > 1 else 'smaller'} than the filter expects")
     return f"model fails the innovations test ({'; '.join(reasons)})"
 
 

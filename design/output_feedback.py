@@ -247,9 +247,14 @@ class _Problem:
         p.g = grad.ravel()[self.idx]
         p.H0 = self.metric(p.L, with_penalty=True)
         try:
-            p.H0_chol = scipy.linalg.cho_factor(p.H0)
-        except np.linalg.LinAlgError:  # pragma: no cover - C L C^T is PD for checked inputs
-            p.H0_chol = scipy.linalg.cho_factor(p.H0 + 1e-12 * np.trace(p.H0) * np.eye(len(p.g)))
+            factor = np.linalg.cholesky(p.H0)
+        except np.linalg.LinAlgError:
+            # C L C^T is PD in exact arithmetic for full-row-rank C, but nearly dependent
+            # outputs can make it numerically singular: regularize the metric itself, so that
+            # the norms and the factor stay consistent
+            p.H0 = p.H0 + 1e-12 * np.trace(p.H0) * np.eye(len(p.g))
+            factor = np.linalg.cholesky(p.H0)
+        p.H0_chol = (factor, True)  # lower Cholesky factor, as scipy's cho_solve takes it
         return p
 
     def metric(self, L: np.ndarray, *, with_penalty: bool) -> np.ndarray:
@@ -296,14 +301,15 @@ class _Problem:
             ``h[(a,b),(c,d)] = 2 Re sum_ij Gamma_ij (N~_ai B~_ic conj(C~_bj P_jd)
             + N~_ai P_id conj(C~_bj B~_jc))``,
 
-        two matrix products through ``Gamma``: ``O(n^2 (m^2 + r^2))`` after the
+        two matrix products through ``Gamma``: ``O(n^2 m (m + r) + n m^2 r^2)`` after the
         eigendecomposition, instead of ``2 m r`` Lyapunov solves for ``m r`` Hessian-vector
         products. The eigenvectors come from the Schur form already computed (``T = V_T
         Lambda V_T^-1``, ``V = U V_T``).
 
         Returns ``None`` when the eigenvector matrix is too ill-conditioned for this to be
-        accurate (reciprocal condition number below 1e-8; a nearly defective closed loop), so
-        that the caller falls back to Hessian-vector products on the Schur form.
+        accurate (reciprocal condition number below 1e-6; a nearly defective closed loop: the
+        error grows like ``eps / rcond^2``, measured 5e-7 relative at rcond 1e-6), so that the
+        caller falls back to Hessian-vector products on the Schur form.
         """
         if p.H is not None:
             return p.H
@@ -312,7 +318,7 @@ class _Problem:
         lam, VT = scipy.linalg.eig(T, check_finite=False)
         lu = scipy.linalg.lu_factor(VT, check_finite=False)
         rcond, info = lapack.zgecon(lu[0], float(np.linalg.norm(VT, 1)), norm="1")
-        if info != 0 or not rcond > 1e-8:
+        if info != 0 or not rcond > 1e-6:
             return None
         m, r = self.free.shape
         n = T.shape[0]
@@ -629,45 +635,61 @@ class _SteihaugPath:
             k += 1
 
 
-class _LogModel:
-    """Quadratic model of ``log J`` at an accepted point, and its trust-region steps.
+class _Model:
+    """Quadratic model, at an accepted point, of ``log J`` or of ``J``; its trust-region steps.
 
-    ``grad log J = g / J``, ``hess log J = H / J - (g / J)(g / J)^T``. With the exact Hessian
-    (:meth:`_Problem.hessian`) the region's subproblem is solved exactly
-    (:func:`_trust_region_step`); otherwise by Steihaug-CG on Hessian-vector products.
+    ``grad log J = g / J`` and ``hess log J = H / J - (g / J)(g / J)^T``. The model is of
+    ``log J`` where that Hessian is positive definite (far from the optimum, where ``J``
+    behaves like a sum of ``1 / damping`` terms, and near a minimizer with ``J > 0``), and of
+    ``J`` elsewhere: where ``J`` is near a zero minimum (``Q = 0``), ``log J`` is unbounded
+    below and concave, and Newton on ``J`` lands on the minimizer. With the exact Hessian
+    (:meth:`_Problem.hessian`) the subproblem is solved exactly (:func:`_trust_region_step`);
+    otherwise (a nearly defective closed loop) by Steihaug-CG on Hessian-vector products of
+    ``J``.
     """
 
     def __init__(self, problem: _Problem, p: _Point):
-        self.gl = p.g / p.J
+        self.J = p.J
+        self.Lc = p.H0_chol[0]
+        self.path = None
         H = problem.hessian(p)
+        self.log = False
         if H is not None:
-            self.Hl = H / p.J - np.outer(self.gl, self.gl)
-            self.H0 = p.H0
-            self.path = None
+            gl = p.g / p.J
+            Hl = H / p.J - np.outer(gl, gl)
+            try:
+                np.linalg.cholesky(Hl)
+                self.log = True
+                self.g, self.H = gl, Hl
+            except np.linalg.LinAlgError:
+                self.g, self.H = p.g, H
         else:
-            gl = self.gl
-
-            def hessp(v: np.ndarray) -> np.ndarray:
-                return problem.hessp(p, v) / p.J - gl * float(gl @ v)
-
-            self.path = _SteihaugPath(gl, hessp, p.H0, p.H0_chol)
+            self.g = p.g
+            self.path = _SteihaugPath(p.g, lambda v: problem.hessp(p, v), p.H0, p.H0_chol)
 
     def step(self, radius: float, forcing: float) -> tuple[np.ndarray, float]:
-        """Step ``s`` in the region ``|s|_H0 <= radius`` and the predicted decrease of log J."""
+        """Step ``s`` in the region ``|s|_H0 <= radius`` and the decrease the model predicts."""
         if self.path is None:
-            s, sHs = _trust_region_step(self.gl, self.Hl, self.H0, radius)
+            s, sHs = _trust_region_step(self.g, self.H, self.Lc, radius)
         else:
             s, sHs = self.path.step(radius, forcing)
-        return s, -(float(self.gl @ s) + 0.5 * sHs)
+        return s, -(float(self.g @ s) + 0.5 * sHs)
+
+    def decrease(self, J_trial: float) -> float:
+        """The actual decrease, in the model's function."""
+        if not self.log:
+            return self.J - J_trial
+        return math.log(self.J / J_trial) if J_trial > 0 else math.inf
 
 
 def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
-    """Trust-region Newton on ``log J`` (Nocedal and Wright, Alg. 4.1, with sec. 4.3 or 7.2).
+    """Trust-region Newton on ``log J`` or ``J`` (Nocedal and Wright, Alg. 4.1 with sec. 4.3).
 
     ``log J`` has the minimizer of ``J``, and near it the same Newton steps (its Hessian differs
     by ``g g^T / J^2``, which vanishes there), so convergence stays quadratic. Far from it,
-    where ``J`` behaves like a sum of ``1 / damping`` terms, a Newton step on ``J`` moves only
-    a third of the way along each (``1/x``: ``x -> 1.5 x``) and one on ``log J`` doubles it.
+    where ``J`` behaves like a sum of ``1 / damping`` terms, Newton on ``J`` multiplies each
+    damping by 1.5 per step (``f = 1/x``: ``x -> 1.5 x``), on ``log J`` by 2 (:class:`_Model`
+    says when ``J`` itself is modelled).
     """
     history = [p.J]
     problem.complete(p)
@@ -676,25 +698,27 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     # First region: the metric (Moerder-Calise) step, |s|_H0 = sqrt(g^T H0^-1 g), but no
     # longer than sqrt(J).
     radius = max(min(math.sqrt(problem.stationarity(p) * p.J), math.sqrt(p.J)), 1e-300)
-    model = _LogModel(problem, p)
+    model = None
     for it in range(1, maxiter + 1):
         sigma = problem.stationarity(p)
         if sigma <= rtol:
             return p, it - 1, history, True, "stationarity below rtol"
+        if model is None:  # built here, not at acceptance: the last point needs none
+            model = _Model(problem, p)
         s, predicted = model.step(radius, forcing=min(0.5, math.sqrt(sigma)))
         trial = problem.point(problem.to_gain(problem.to_vector(p.G) + s))
         step_norm = math.sqrt(max(float(s @ p.H0 @ s), 0.0))
         if trial.schur is None or not predicted > 0:
             rho = -math.inf
         else:
-            rho = math.log(p.J / trial.J) / predicted
+            rho = model.decrease(trial.J) / predicted
         if rho < 0.25:
             radius = 0.25 * step_norm
         elif rho > 0.75 and step_norm >= 0.99 * radius:
             radius = 2.0 * radius
         if rho > 1e-4:
             p = problem.complete(trial)
-            model = _LogModel(problem, p)
+            model = None
             history.append(p.J)
         elif radius <= 1e-14 * math.sqrt(p.J):
             return p, it, history, False, "trust region collapsed (no decrease possible)"
@@ -705,54 +729,61 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
 
 
 def _trust_region_step(
-    g: np.ndarray, H: np.ndarray, H0: np.ndarray, radius: float
+    g: np.ndarray, H: np.ndarray, Lc: np.ndarray, radius: float
 ) -> tuple[np.ndarray, float]:
     """Exact minimizer of ``g.s + s.H s / 2`` subject to ``|s|_H0 <= radius``, and its ``s.H s``.
 
-    In the coordinates ``t = Lc^T s`` (``H0 = Lc Lc^T``) the region is a ball. With the
-    eigendecomposition ``Lc^-1 H Lc^-T = U diag(mu) U^T`` the solution is
+    ``Lc`` is the lower Cholesky factor of the metric, ``H0 = Lc Lc^T``. In the coordinates
+    ``t = Lc^T s`` the region is a ball. With the eigendecomposition
+    ``Lc^-1 H Lc^-T = U diag(mu) U^T`` the solution is
     ``t(lambda) = -U (U^T g~) / (mu + lambda)`` with the smallest ``lambda >= max(0, -mu_min)``
     that puts it inside the ball (Moré and Sorensen 1983; Nocedal and Wright, sec. 4.3),
     including the "hard case" where ``g~`` has no component along the lowest eigenvector.
     The gain has at most ``m r`` free entries, so the dense eigendecomposition is cheap.
     """
-    Lc = np.linalg.cholesky(H0)
     gt = scipy.linalg.solve_triangular(Lc, g, lower=True)
     Ht = scipy.linalg.solve_triangular(Lc, H, lower=True)
     Ht = scipy.linalg.solve_triangular(Lc, Ht.T, lower=True)
     mu, U = np.linalg.eigh(0.5 * (Ht + Ht.T))
     gam = U.T @ gt
 
-    def coefficients(lam: float) -> np.ndarray:
-        return -gam / (mu + lam)
-
     def finish(c: np.ndarray) -> tuple[np.ndarray, float]:
         s = scipy.linalg.solve_triangular(Lc, U @ c, lower=True, trans="T")
         return s, float(np.sum(mu * c * c))
 
     if mu[0] > 0:
-        c = coefficients(0.0)
+        c = -gam / mu
         if np.linalg.norm(c) <= radius:
             return finish(c)  # the Newton step lies inside the region
+    # lambda = lo + x, x > 0; the shifted eigenvalues are formed first, so that the lowest is
+    # exactly zero for an indefinite H and t(x) keeps its relative accuracy for tiny x (near
+    # the hard case x is many orders below lambda)
     lo = max(0.0, -mu[0])
+    shifted = mu + lo
+
+    def coefficients(x: float) -> np.ndarray:
+        return -gam / (shifted + x)
+
     scale = max(1.0, float(np.max(np.abs(mu))))
-    lower = lo + 1e-14 * scale
-    if mu[0] > 0 and np.linalg.norm(coefficients(lower)) <= radius:
-        return finish(coefficients(lower))  # on the boundary to rounding
-    if mu[0] <= 0 and np.linalg.norm(coefficients(lower)) <= radius:
+    x_low = 1e-14 * scale
+    if np.linalg.norm(coefficients(x_low)) <= radius:
+        if mu[0] > 0:
+            return finish(coefficients(x_low))  # on the boundary to rounding
         # hard case (to rounding): g~ has no component along the lowest eigenvector(s), so the
         # pole at lambda = -mu_min does not reach the boundary; take lambda = -mu_min and move
         # along the lowest eigenvector to the boundary, downhill on the linear term
-        near = mu - mu[0] <= 1e-12 * scale
-        c = np.where(near, 0.0, -gam / np.where(near, 1.0, mu + lo))
+        near = shifted <= 1e-12 * scale
+        c = np.where(near, 0.0, -gam / np.where(near, 1.0, shifted))
         tau = math.sqrt(max(radius**2 - float(c @ c), 0.0))
         c[0] = -tau if gam[0] > 0 else tau
         return finish(c)
-    upper = max(lower, float(np.linalg.norm(gt)) / radius - mu[0]) * (1 + 1e-12) + 1e-300
-    lam = scipy.optimize.brentq(
-        lambda x: 1.0 / radius - 1.0 / float(np.linalg.norm(coefficients(x))), lower, upper,
-        xtol=1e-14 * max(upper, 1e-300), rtol=1e-12)
-    return finish(coefficients(lam))
+    # |t(x)| decreases from above the radius at x_low to at most the radius at x_high
+    # (every shifted eigenvalue is >= 0, so x_high = |g~| / radius suffices)
+    x_high = max(x_low, float(np.linalg.norm(gt)) / radius) * (1 + 1e-12) + 1e-300
+    x = scipy.optimize.brentq(
+        lambda x: 1.0 / radius - 1.0 / float(np.linalg.norm(coefficients(x))), x_low, x_high,
+        xtol=1e-300, rtol=1e-13)
+    return finish(coefficients(x))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ Formatting only: the numbers come from :mod:`design.output_feedback` and :mod:`d
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -146,7 +147,10 @@ def innovations_table(result: InnovationsResult) -> pd.DataFrame:
     pandas.DataFrame
         One row: ``Q [-]`` (Hosking's portmanteau statistic), ``dof``, ``p-value [-]``,
         ``white`` (``p >= alpha``), ``NIS mean [-]`` with its two-sided interval ``NIS low [-]``,
-        ``NIS high [-]``, ``consistent`` (mean inside), ``passed`` (both), ``lags``,
+        ``NIS high [-]``, ``consistent`` (mean inside), ``innovation scale [-]``
+        (``sqrt(NIS mean / r)``: the innovations' size over what the filter expects, 1 for a
+        consistent filter; with tens of thousands of samples the NIS interval is about +-1 %,
+        so the stated sensor noise must be known that well), ``passed`` (both), ``lags``,
         ``alpha [-]``, ``samples used``, ``time used [s]`` and ``segments`` (free decays
         filtered).
     """
@@ -160,6 +164,7 @@ def innovations_table(result: InnovationsResult) -> pd.DataFrame:
         "NIS low [-]": nis.interval[0],
         "NIS high [-]": nis.interval[1],
         "consistent": nis.consistent,
+        "innovation scale [-]": math.sqrt(nis.mean / result.innovations.shape[1]),
         "passed": result.passed,
         "lags": w.lags,
         "alpha [-]": w.alpha,

@@ -79,6 +79,8 @@ def atomic_write_files(
     does not produce; they are removed first, so no old output sits beside the new record.
     """
     out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"cannot write into {out}: it exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     for name in set(stale) - set(files):
         with contextlib.suppress(FileNotFoundError):

@@ -299,7 +299,7 @@ def simulate_test(
     band: tuple[float, float] | None = None,
     amplitude: float = 1.0,
     burst_fraction: float = 0.25,
-    burst_taper: float = 0.01,
+    burst_taper: float | None = None,
     impact_duration: float = 5e-4,
     pretrigger: float = 0.01,
     snr_db: float | None = None,
@@ -333,11 +333,12 @@ def simulate_test(
         RMS of noise, amplitude of chirps, peak of impacts (input units).
     burst_fraction : float, keyword-only
         Excited part of a burst or chirp frame.
-    burst_taper : float, keyword-only
+    burst_taper : float, optional, keyword-only
         Raised-cosine edges [s] of the burst gate (0: switched hard). Band-limited noise over
         the whole frame is multiplied by the gate, so the excitation is exactly zero after the
         burst; the taper keeps the gate's own spectrum (its spread beyond the band edges, and
-        the ringing of a hard switch between samples) small. Default 10 ms.
+        the ringing of a hard switch between samples) small. Default: 10 ms, or a quarter of
+        the burst if that is shorter. Each edge is at most half the burst.
     impact_duration : float, keyword-only
         Half-sine pulse length [s] (a hard hammer tip is 0.2-1 ms).
     pretrigger : float, keyword-only
@@ -378,9 +379,18 @@ def simulate_test(
         raise ValueError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2}, got {band}")
     if not 0 < burst_fraction < 1:
         raise ValueError(f"burst_fraction must be in (0, 1), got {burst_fraction}")
-    if not (np.isfinite(burst_taper) and 0 <= burst_taper <= 0.5 * burst_fraction * N / fs):
-        raise ValueError(f"burst_taper must be in [0, burst_fraction * frame_length / 2] = "
-                         f"[0, {0.5 * burst_fraction * N / fs:g}] s, got {burst_taper!r}")
+    nb = round(burst_fraction * N)
+    if excitation in ("burst", "chirp") and nb < 2:
+        raise ValueError(f"burst_fraction {burst_fraction} of {N} samples leaves {nb} excited "
+                         "samples; at least 2 are needed")
+    nt = 0
+    if excitation == "burst":
+        if burst_taper is None:
+            burst_taper = min(0.01, 0.25 * nb / fs)
+        nt = round(burst_taper * fs) if np.isfinite(burst_taper) and burst_taper >= 0 else -1
+        if not 0 <= nt <= nb // 2:
+            raise ValueError(f"burst_taper must be in [0, {nb // 2 / fs:g}] s (half the burst "
+                             f"of {nb} samples), got {burst_taper!r}")
     aa_cutoff = 0.45 * fs if aa_cutoff is None else float(aa_cutoff)
     rng = np.random.default_rng(seed)
     m = len(system.inputs)
@@ -404,10 +414,8 @@ def simulate_test(
         return np.fft.irfft(np.hstack([U, Y]) * F[:, None], n=n, axis=0)
 
     t = np.arange(N) / fs
-    nb = round(burst_fraction * N)
     gate = np.zeros(N)
     gate[:nb] = 1.0
-    nt = round(burst_taper * fs)
     if nt > 0:
         edge = 0.5 * (1.0 - np.cos(np.pi * (np.arange(nt) + 0.5) / nt))
         gate[:nt] = edge
@@ -450,7 +458,8 @@ def simulate_test(
         data = data + rng.standard_normal(data.shape) * rms * 10 ** (-float(snr_db) / 20)
     full_scale = headroom * np.max(np.abs(data), axis=0)
     if adc_bits is not None:
-        q = 2 * full_scale / 2 ** int(adc_bits)
+        # a channel that is zero throughout (a reference no frame drives) stays zero
+        q = np.where(full_scale > 0, 2 * full_scale / 2 ** int(adc_bits), 1.0)
         data = np.clip(np.round(data / q) * q, -full_scale, full_scale)
     settings: dict[str, Any] = {
         "excitation": excitation, "fs": fs, "frame_length": frame_length, "n_averages": n_avg,

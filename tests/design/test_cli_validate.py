@@ -89,6 +89,10 @@ def test_true_model_passes_and_every_file_is_written(files, tmp_path, capsys):
     assert bool(row["passed"]) and bool(row["white"]) and bool(row["consistent"])
     assert row["p-value [-]"] >= 0.01 and row["dof"] == 2 * 2 * 20
     assert row["NIS low [-]"] <= row["NIS mean [-]"] <= row["NIS high [-]"]
+    # sqrt(NIS mean / r): inside the NIS interval means within about 1 % of 1 here
+    assert row["innovation scale [-]"] == pytest.approx(
+        np.sqrt(row["NIS mean [-]"] / 2), rel=1e-8)  # the CSV keeps 10 digits
+    assert abs(row["innovation scale [-]"] - 1) < 0.01
     assert row["segments"] == 4 and row["samples used"] > 10000  # one free decay per frame
     assert row["time used [s]"] == pytest.approx(row["samples used"] / FS)
     md = (out / "validation.md").read_text()
@@ -207,3 +211,16 @@ def test_bad_input_is_one_line_and_no_output(files, tmp_path, capsys, change, ma
     assert pd.Series(lines).str.contains(match).all(), lines[0]
     assert "Traceback" not in printed.err and printed.out == ""
     assert not out.exists()
+
+
+def test_out_naming_a_file_is_one_line(files, tmp_path, capsys):
+    """``--out`` that names an existing file (not a folder): one line, the file untouched."""
+    out = tmp_path / "report.txt"
+    out.write_text("keep me\n")
+    status = _piezo("validate", files["truth"], files["recording"], "--snr-db", "40",
+                    "--out", out)
+    printed = capsys.readouterr()
+    lines = printed.err.strip().splitlines()
+    assert status == 2 and len(lines) == 1
+    assert "exists and is not a folder" in lines[0] and "Traceback" not in printed.err
+    assert out.read_text() == "keep me\n"

@@ -188,7 +188,8 @@ def _check_trust_region_solution(g, H, M, radius, s, sHs):
     assert np.linalg.eigvalsh(H + lam * M).min() >= -1e-9 * np.abs(H).max()
 
 
-@pytest.mark.parametrize("kind", ["interior", "boundary", "indefinite", "hard"])
+@pytest.mark.parametrize(
+    "kind", ["interior", "boundary", "indefinite", "hard", "near hard", "singular"])
 def test_trust_region_subproblem_is_solved_exactly(kind):
     rng = np.random.default_rng(3)
     X = rng.standard_normal((5, 5))
@@ -196,28 +197,40 @@ def test_trust_region_subproblem_is_solved_exactly(kind):
     Y = rng.standard_normal((5, 5))
     Qo, _ = np.linalg.qr(Y)
     Lc = np.linalg.cholesky(M)
-    if kind in ("interior", "boundary"):
-        mu = np.array([0.5, 1.0, 2.0, 3.0, 4.0])
-    else:
-        mu = np.array([-1.0, 0.5, 1.0, 2.0, 3.0])
+    mu = {"interior": [0.5, 1.0, 2.0, 3.0, 4.0], "boundary": [0.5, 1.0, 2.0, 3.0, 4.0],
+          "singular": [0.0, 1.0, 2.0, 3.0, 4.0]}.get(kind, [-1.0, 0.5, 1.0, 2.0, 3.0])
     H = Lc @ Qo @ np.diag(mu) @ Qo.T @ Lc.T
     H = 0.5 * (H + H.T)
     g = rng.standard_normal(5)
-    if kind == "hard":
-        # no gradient component along the lowest eigenvector (in the metric's coordinates)
+    if kind in ("hard", "near hard"):
+        # no (or a 1e-11) gradient component along the lowest eigenvector, in the metric's
+        # coordinates: the solution's lambda is at (or 1e-12 above) -mu_min
         gt = np.linalg.solve(Lc, g)
         gt -= (Qo[:, 0] @ gt) * Qo[:, 0]
+        if kind == "near hard":
+            gt += 1e-11 * Qo[:, 0]
         g = Lc @ gt
-    newton = np.linalg.solve(H, -g)
-    newton_norm = float(np.sqrt(newton @ M @ newton))
-    radius = {"interior": 2 * newton_norm, "boundary": 0.3 * newton_norm,
-              "indefinite": 0.5, "hard": 10.0}[kind]
-    s, sHs = _trust_region_step(g, H, M, radius)
+    radius = {"indefinite": 0.5, "hard": 10.0, "near hard": 10.0, "singular": 0.5}.get(kind)
+    if radius is None:
+        newton = np.linalg.solve(H, -g)
+        newton_norm = float(np.sqrt(newton @ M @ newton))
+        radius = 2 * newton_norm if kind == "interior" else 0.3 * newton_norm
+    s, sHs = _trust_region_step(g, H, Lc, radius)
     _check_trust_region_solution(g, H, M, radius, s, sHs)
     if kind == "interior":
-        assert np.allclose(s, newton, rtol=1e-12)
+        assert np.allclose(s, np.linalg.solve(H, -g), rtol=1e-12)
     else:
         assert float(np.sqrt(s @ M @ s)) == pytest.approx(radius, rel=1e-9)
+    if kind in ("hard", "near hard"):
+        # the model value against the hard-case optimum: lambda = 1, t = t_perp + tau u_0
+        gt = np.linalg.solve(Lc, g)
+        t_perp = -np.linalg.lstsq(Qo @ np.diag(np.array(mu) + 1.0) @ Qo.T, gt, rcond=1e-12)[0]
+        t_perp -= (Qo[:, 0] @ t_perp) * Qo[:, 0]
+        tau = np.sqrt(radius**2 - t_perp @ t_perp)
+        t_best = t_perp + tau * Qo[:, 0]
+        s_best = np.linalg.solve(Lc.T, t_best)
+        best = g @ s_best + 0.5 * s_best @ H @ s_best
+        assert g @ s + 0.5 * sHs == pytest.approx(best, rel=1e-8)
 
 
 # -------------------------------------------------------------------------------- Table 5
@@ -387,6 +400,25 @@ def test_zero_cost_is_the_optimum():
         res = optimal_output_feedback(A, B, C, np.zeros((2, 2)), np.eye(1), np.eye(2),
                                       method=method)
         assert res.converged and res.J == 0 and np.all(res.G == 0)
+        # from a nonzero gain the minimum J = 0 is reached too: log J is unbounded below
+        # there, so Newton models J itself (and lands on G = 0)
+        res = optimal_output_feedback(A, B, C, np.zeros((2, 2)), np.eye(1), np.eye(2),
+                                      method=method, G0=np.array([[0.5]]))
+        assert res.converged, res.message
+        assert res.J <= 1e-12 and np.abs(res.G).max() <= 1e-6
+
+
+def test_nearly_dependent_outputs_do_not_break_the_iteration():
+    """Two outputs 1e-8 apart pass the rank check, but C L C^T is numerically singular: the
+    metric is regularized (not a LinAlgError), and the gain returned is stabilizing."""
+    A = np.diag([-1.0, -2.0, -3.0, -4.0])
+    A[0, 1] = A[2, 3] = 1.0
+    B = np.eye(4)[:, :2] + 0.1
+    C = np.array([[0.0, 1.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0 + 1e-8]])
+    res = optimal_output_feedback(A, B, C, np.eye(4), np.eye(2), np.eye(4))
+    assert np.max(np.linalg.eigvals(A - B @ res.G @ C).real) < 0
+    assert res.J <= output_feedback_cost(A, B, C, np.eye(4), np.eye(2), np.eye(4),
+                                         np.zeros((2, 2)))
 
 
 def test_unknown_keyword_is_an_error():

@@ -112,6 +112,16 @@ def test_burst_is_silent_after_the_gate(paper_system, band):
     with pytest.raises(ValueError, match="burst_taper must be in"):
         simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T, n_averages=1,
                       burst_taper=0.2)
+    # a short burst gets a shorter default taper (a quarter of it); the taper does not
+    # concern other excitations; a burst of fewer than 2 samples is refused
+    short = simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T,
+                          n_averages=1, burst_fraction=0.01, snr_db=None)
+    assert short.settings["burst_taper"] == pytest.approx(0.25 * round(0.01 * N) / fs)
+    simulate_test(paper_system, excitation="impact", fs=fs, frame_length=T, n_averages=1,
+                  burst_fraction=0.01, snr_db=None)
+    with pytest.raises(ValueError, match="at least 2 are needed"):
+        simulate_test(paper_system, excitation="burst", fs=fs, frame_length=T, n_averages=1,
+                      burst_fraction=1e-4)
 
 
 def test_noise_has_the_stated_snr(paper_system):
