@@ -110,6 +110,13 @@ def run(name, A, B, C, Q, R, X0, *, rtol, mc_seconds):
     }
 
 
+def _non_negative(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 100, 200, 400])
@@ -118,7 +125,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rtol", type=float, default=1e-10)
     parser.add_argument("--rho", type=float, nargs="+", default=[1.0, 1e-2],
                         help="input weights R = rho I of the random problems")
-    parser.add_argument("--seeds", type=int, default=0,
+    parser.add_argument("--seeds", type=_non_negative, default=0,
                         help="also run this many more random systems per size and R (seeds "
                         "1000 + k) and summarize the solve ratios: min, median, max")
     args = parser.parse_args(argv)
@@ -153,7 +160,10 @@ def seed_summary(sizes, rhos, seeds: int, io, *, rtol: float, mc_seconds: float)
 
     ``MC solves min`` shows how easy the easiest problem was for the reference: a method that
     needs the cost and gradient at its final gain (two solves) cannot be 10x below a reference
-    that converges in fewer than 20.
+    that converges in fewer than 20. Newton's other O(n^3) work, one eigendecomposition per
+    iterate, is not in the solve count: ``newton eig max`` and the time ratio show it.
+    ``all converged`` is False when a reference run hit its budget (its ratio is then a lower
+    bound).
     """
     rows = []
     for n in sizes:
@@ -162,11 +172,16 @@ def seed_summary(sizes, rhos, seeds: int, io, *, rtol: float, mc_seconds: float)
             runs = [run(f"n={n}", *modal_system(n, m, seed=1000 + k, rho=rho), rtol=rtol,
                         mc_seconds=mc_seconds) for k in range(seeds)]
             ratio = np.array([r["solves ratio MC/newton"] for r in runs])
+            time_ratio = np.array([r["time ratio MC/newton"] for r in runs])
             rows.append({
                 "n": n, "m=r": m, "R": f"{rho:g} I", "seeds": seeds,
                 "ratio min": ratio.min(), "ratio median": float(np.median(ratio)),
                 "ratio max": ratio.max(), "seeds >= 10x": int(np.sum(ratio >= 10)),
+                "time ratio median": float(np.median(time_ratio)),
+                "all converged": all(r["newton converged"] and r["MC converged"]
+                                     for r in runs),
                 "newton solves max": max(r["newton solves"] for r in runs),
+                "newton eig max": max(r["newton eig"] for r in runs),
                 "MC solves min": min(r["MC solves"] for r in runs),
                 "max (J_MC - J_newton)/J_newton": max(r["(J_MC - J_newton)/J_newton"]
                                                       for r in runs),
