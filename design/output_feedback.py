@@ -188,6 +188,7 @@ class _Point:
     H0: np.ndarray | None = None  # preconditioner on the free entries
     H0_chol: tuple | None = None
     H: np.ndarray | None = None  # exact Hessian on the free entries (eigenbasis), if computed
+    sigma: float | None = None  # stationarity, once computed
 
 
 class _Problem:
@@ -262,8 +263,9 @@ class _Problem:
         S = self.C @ L @ self.C.T
         m, r = self.free.shape
         # vec in C order: (R E S)_ij = sum_kl R_ik E_kl S_lj  ->  H[(i,j),(k,l)] = R_ik S_lj
-        H = 2.0 * np.einsum("ik,lj->ijkl", self.R, S).reshape(m * r, m * r)
-        H = H[np.ix_(self.idx, self.idx)]
+        H = 2.0 * (self.R[:, None, :, None] * S.T[None, :, None, :]).reshape(m * r, m * r)
+        if len(self.idx) < m * r:
+            H = H[np.ix_(self.idx, self.idx)]
         if with_penalty:
             H[np.diag_indices_from(H)] += self.W.ravel()[self.idx]
         return 0.5 * (H + H.T)
@@ -315,7 +317,7 @@ class _Problem:
             return p.H
         self.eigendecompositions += 1
         T, U = p.schur.T, p.schur.U
-        lam, VT = scipy.linalg.eig(T, check_finite=False)
+        lam, VT = np.linalg.eig(T)
         lu = scipy.linalg.lu_factor(VT, check_finite=False)
         rcond, info = lapack.zgecon(lu[0], float(np.linalg.norm(VT, 1)), norm="1")
         if info != 0 or not rcond > 1e-6:
@@ -337,7 +339,7 @@ class _Problem:
         Y2 = (Ct[:, None, :] * Bt.conj().T[None, :, :]).reshape(r * m, n)
         h = h + (X2 @ Gamma @ Y2.T).reshape(m, r, r, m).transpose(0, 2, 3, 1)
         h = 2.0 * np.real(h).reshape(m * r, m * r)[np.ix_(self.idx, self.idx)]
-        H = self.metric(p.L, with_penalty=True) + h + h.T
+        H = p.H0 + h + h.T  # p.H0 is the metric with the penalty, the first term
         p.H = 0.5 * (H + H.T)
         return p.H
 
@@ -346,9 +348,11 @@ class _Problem:
 
         ``J = 0`` (``Q = 0`` at ``G = 0``) is the global minimum: its gradient is zero too.
         """
-        y = scipy.linalg.cho_solve(p.H0_chol, p.g)
-        decrease = float(p.g @ y)
-        return decrease / p.J if p.J > 0 else (0.0 if decrease == 0 else math.inf)
+        if p.sigma is None:
+            y = scipy.linalg.solve_triangular(p.H0_chol[0], p.g, lower=True, check_finite=False)
+            decrease = float(y @ y)  # g^T (Lc Lc^T)^-1 g
+            p.sigma = decrease / p.J if p.J > 0 else (0.0 if decrease == 0 else math.inf)
+        return p.sigma
 
 
 # ------------------------------------------------------------------------------------------------
@@ -741,20 +745,27 @@ def _trust_region_step(
     including the "hard case" where ``g~`` has no component along the lowest eigenvector.
     The gain has at most ``m r`` free entries, so the dense eigendecomposition is cheap.
     """
-    gt = scipy.linalg.solve_triangular(Lc, g, lower=True)
-    Ht = scipy.linalg.solve_triangular(Lc, H, lower=True)
-    Ht = scipy.linalg.solve_triangular(Lc, Ht.T, lower=True)
+    # the gain has at most m r entries: the explicit inverse of the small triangular factor
+    # is as accurate here as triangular solves, and cheaper to apply three times
+    Li = scipy.linalg.solve_triangular(Lc, np.eye(len(g)), lower=True, check_finite=False)
+    gt = Li @ g
+    Ht = Li @ H @ Li.T
     mu, U = np.linalg.eigh(0.5 * (Ht + Ht.T))
     gam = U.T @ gt
 
     def finish(c: np.ndarray) -> tuple[np.ndarray, float]:
-        s = scipy.linalg.solve_triangular(Lc, U @ c, lower=True, trans="T")
-        return s, float(np.sum(mu * c * c))
+        return Li.T @ (U @ c), float(np.sum(mu * c * c))
 
     if mu[0] > 0:
         c = -gam / mu
         if np.linalg.norm(c) <= radius:
             return finish(c)  # the Newton step lies inside the region
+    g_norm = float(np.linalg.norm(gam))
+    if not radius > 0 or g_norm == 0:
+        return finish(np.zeros_like(gam))
+    if not math.isfinite(g_norm / radius):
+        # a region so small that the step is the steepest descent one to its boundary
+        return finish(-radius * (gam / g_norm))
     # lambda = lo + x, x > 0; the shifted eigenvalues are formed first, so that the lowest is
     # exactly zero for an indefinite H and t(x) keeps its relative accuracy for tiny x (near
     # the hard case x is many orders below lambda)
@@ -779,7 +790,7 @@ def _trust_region_step(
         return finish(c)
     # |t(x)| decreases from above the radius at x_low to at most the radius at x_high
     # (every shifted eigenvalue is >= 0, so x_high = |g~| / radius suffices)
-    x_high = max(x_low, float(np.linalg.norm(gt)) / radius) * (1 + 1e-12) + 1e-300
+    x_high = max(x_low, g_norm / radius) * (1 + 1e-12) + 1e-300
     x = scipy.optimize.brentq(
         lambda x: 1.0 / radius - 1.0 / float(np.linalg.norm(coefficients(x))), x_low, x_high,
         xtol=1e-300, rtol=1e-13)

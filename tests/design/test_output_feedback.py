@@ -233,6 +233,18 @@ def test_trust_region_subproblem_is_solved_exactly(kind):
         assert g @ s + 0.5 * sHs == pytest.approx(best, rel=1e-8)
 
 
+def test_trust_region_step_in_degenerate_regions():
+    """A zero region gives a zero step; one too small for |g| / radius to be finite gives the
+    steepest-descent step to its boundary (no overflow, no division by zero)."""
+    H = np.diag([-1.0, 2.0])
+    Lc = np.eye(2)
+    g = np.array([1.0, 1.0])
+    s, sHs = _trust_region_step(g, H, Lc, 0.0)
+    assert np.all(s == 0) and sHs == 0
+    s, _ = _trust_region_step(g, H, Lc, 1e-310)
+    assert np.allclose(s, -1e-310 * g / np.linalg.norm(g), rtol=1e-6, atol=0)
+
+
 # -------------------------------------------------------------------------------- Table 5
 def test_penalty_drives_off_diagonal_gains_to_the_diagonal_optimum():
     Q = EX.Q["a"]
