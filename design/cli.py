@@ -510,7 +510,9 @@ def _validate(args: argparse.Namespace) -> int:
 def _verdict(result: InnovationsResult) -> str:
     """The one line ``piezo validate`` ends with: does the model pass, and why not."""
     w, nt = result.whiteness, result.nis_test
-    p = f"p = {w.p_value:.3g}" if w.p_value > 0 else "p < 1e-300"
+    from .innovations import format_p_value
+
+    p = format_p_value(w.p_value)
     if result.passed:
         return (f"model passes the innovations test (white: {p} >= alpha = "
                 f"{w.alpha:g}; NIS mean {nt.mean:.4g} in [{nt.interval[0]:.4g}, "

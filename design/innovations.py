@@ -69,6 +69,7 @@ __all__ = [
     "InnovationsResult",
     "NISTest",
     "WhitenessTest",
+    "format_p_value",
     "free_decay_segments",
     "innovations_from_recording",
     "innovations_test",
@@ -184,6 +185,11 @@ class InnovationsResult:
     def passed(self) -> bool:
         """White innovations and a consistent NIS."""
         return self.whiteness.white and self.nis_test.consistent
+
+
+def format_p_value(p: float) -> str:
+    """``"p = 0.204"``, or ``"p < 1e-300"`` when the p-value underflows to zero."""
+    return f"p = {p:.3g}" if p > 0 else "p < 1e-300"
 
 
 def _alpha(alpha: float) -> float:

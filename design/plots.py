@@ -147,6 +147,8 @@ def plot_innovation_autocorrelation(
     list of matplotlib.lines.Line2D
         ``rho(j)``, then the upper and lower band ``+-z_{1-alpha/2} / sqrt(N r)``.
     """
+    from .innovations import format_p_value
+
     ax = _axes(ax)
     lags = np.arange(1, whiteness.lags + 1)
     rho = np.asarray(whiteness.autocorrelation)
@@ -159,7 +161,8 @@ def plot_innovation_autocorrelation(
     ax.set_xlabel("lag j [samples]")
     ax.set_ylabel("normalized autocorrelation rho(j) [-]")
     ax.set_title(f"Q = {whiteness.statistic:.4g}, dof = {whiteness.dof}, "
-                 f"p = {whiteness.p_value:.3g} ({'white' if whiteness.white else 'not white'} "
+                 f"{format_p_value(whiteness.p_value)} "
+                 f"({'white' if whiteness.white else 'not white'} "
                  f"at alpha = {whiteness.alpha:g})", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)

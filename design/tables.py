@@ -177,31 +177,34 @@ def innovations_table(result: InnovationsResult) -> pd.DataFrame:
 def nis_blocks_table(result: InnovationsResult, *, block: int = 200) -> pd.DataFrame:
     """The normalized innovation squared averaged over blocks of samples, with intervals.
 
-    Every contiguous run of used samples is split into nearly equal blocks of about ``block``
-    samples; each block's mean NIS lies, for a consistent filter, in the two-sided ``1 - alpha``
-    interval ``chi^2_{alpha/2, 1-alpha/2}(n r) / n`` of its ``n`` samples (``r`` sensors, the
-    level of ``result``'s tests).
+    The used samples of every segment (``result.segments``) are split into nearly equal blocks
+    of about ``block`` samples; each block's mean NIS lies, for a consistent filter, in the
+    two-sided ``1 - alpha`` interval ``chi^2_{alpha/2, 1-alpha/2}(n r) / n`` of its ``n``
+    samples (``r`` sensors, the level of ``result``'s tests): about ``alpha`` of the blocks
+    fall outside by chance.
 
     Parameters
     ----------
     result : InnovationsResult
     block : int, keyword-only
-        Samples per block (runs shorter than that are one block).
+        Samples per block (segments with fewer used samples are one block).
 
     Returns
     -------
     pandas.DataFrame
-        One row per block: ``segment`` (from 1), ``t [s]`` (block centre, from the record's
-        first sample), ``samples``, ``NIS mean [-]``, ``NIS low [-]``, ``NIS high [-]``.
+        One row per block: ``segment`` (from 1, the index in ``result.segments``), ``t [s]``
+        (block centre, from the record's first sample), ``samples``, ``NIS mean [-]``,
+        ``NIS low [-]``, ``NIS high [-]``.
     """
     if isinstance(block, bool) or not isinstance(block, int) or block < 1:
         raise ValueError(f"block must be a positive integer, got {block!r}")
     r, alpha = result.nis_test.dof, result.whiteness.alpha
-    used = np.concatenate([[False], result.used, [False]]).astype(np.int8)
-    edges = np.flatnonzero(np.diff(used))
     rows = []
-    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
-        for idx in np.array_split(np.arange(a, b), max(1, round((b - a) / block))):
+    for k, (start, stop) in enumerate(result.segments):
+        used = np.flatnonzero(result.used[start:stop]) + start
+        if used.size == 0:
+            continue
+        for idx in np.array_split(used, max(1, round(used.size / block))):
             n = idx.size
             lo, hi = scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], n * r) / n
             rows.append({"segment": k + 1, "t [s]": float(np.mean(idx)) * result.dt,

@@ -199,3 +199,19 @@ def test_bad_input(model, recording):
         A, _, C = model.state_space()
         innovations_test(A, C, np.zeros((1000, 2)), dt=1e-4, V=np.eye(2),
                          segments=[(0, 600), (500, 1000)])
+
+
+def test_nis_blocks_follow_the_segments_and_p_values_print(model, recording):
+    from design.innovations import format_p_value
+    from design.tables import nis_blocks_table
+
+    path, _ = recording
+    res, _ = _validate(model, path)
+    table = nis_blocks_table(res, block=500)
+    # one group per segment (numbered as in res.segments), every used sample in one block
+    assert sorted(table["segment"].unique()) == list(range(1, len(res.segments) + 1))
+    assert table["samples"].sum() == int(res.used.sum())
+    for k, (start, stop) in enumerate(res.segments):
+        t = table.loc[table["segment"] == k + 1, "t [s]"]
+        assert start * res.dt <= t.min() and t.max() < stop * res.dt
+    assert format_p_value(0.0) == "p < 1e-300" and format_p_value(0.2041) == "p = 0.204"
