@@ -318,8 +318,12 @@ class _Problem:
         self.eigendecompositions += 1
         T, U = p.schur.T, p.schur.U
         lam, VT = np.linalg.eig(T)
-        lu = scipy.linalg.lu_factor(VT, check_finite=False)
-        rcond, info = lapack.zgecon(lu[0], float(np.linalg.norm(VT, 1)), norm="1")
+        # LAPACK directly: on the paper's 10-state problems the scipy wrappers cost more
+        # than the factorizations
+        lu, piv, info = lapack.zgetrf(VT)
+        if info != 0:
+            return None  # exactly singular eigenvector matrix: defective
+        rcond, info = lapack.zgecon(lu, float(np.linalg.norm(VT, 1)), norm="1")
         if info != 0 or not rcond > 1e-6:
             return None
         m, r = self.free.shape
@@ -327,7 +331,7 @@ class _Problem:
         Nt = (p.N @ U) @ VT  # N V, (m, n)
         Ct = ((self.C @ U) @ VT).conj()  # conj(C V), (r, n)
         rhs = U.T @ np.hstack([self.B, p.L @ self.C.T])
-        Y = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+        Y, info = lapack.zgetrs(lu, piv, rhs.astype(complex))
         Bt, P = Y[:, :m], Y[:, m:]  # V^-1 B (n, m), V^-1 L C^T (n, r)
         Gamma = 1.0 / (lam[:, None] + lam.conj()[None, :])
         # first term: rows (a, c), columns (b, d)
@@ -349,7 +353,7 @@ class _Problem:
         ``J = 0`` (``Q = 0`` at ``G = 0``) is the global minimum: its gradient is zero too.
         """
         if p.sigma is None:
-            y = scipy.linalg.solve_triangular(p.H0_chol[0], p.g, lower=True, check_finite=False)
+            y, _ = lapack.dtrtrs(p.H0_chol[0], p.g, lower=1)
             decrease = float(y @ y)  # g^T (Lc Lc^T)^-1 g
             p.sigma = decrease / p.J if p.J > 0 else (0.0 if decrease == 0 else math.inf)
         return p.sigma
@@ -747,7 +751,7 @@ def _trust_region_step(
     """
     # the gain has at most m r entries: the explicit inverse of the small triangular factor
     # is as accurate here as triangular solves, and cheaper to apply three times
-    Li = scipy.linalg.solve_triangular(Lc, np.eye(len(g)), lower=True, check_finite=False)
+    Li, _ = lapack.dtrtri(Lc, lower=1)
     gt = Li @ g
     Ht = Li @ H @ Li.T
     mu, U = np.linalg.eigh(0.5 * (Ht + Ht.T))
