@@ -42,7 +42,11 @@ Two methods:
 Stopping rule (both methods, scale-free): stop when ``g^T H0^-1 g <= rtol * J``, where ``g`` is
 the gradient on the free entries. ``g^T H0^-1 g`` is the decrease of ``J`` that a full
 Moerder-Calise step predicts (in units of ``J``), so the rule does not depend on how inputs,
-outputs or ``J`` are scaled.
+outputs or ``J`` are scaled. The default ``rtol = 1e-10`` is near the round-off floor of
+ill-conditioned problems (closed-loop eigenvectors conditioned ~1e6, where ``J`` itself is
+accurate to ~1e-10): there the ratio test sees noise, the trust region can collapse a few times
+``rtol`` away, and the result says ``converged=False`` ("trust region collapsed") with the
+``stationarity`` it reached.
 
 The penalty of Eq. (59) generalizes to ``gamma(G) = 1/2 sum_ij W_ij G_ij^2`` with a weight per
 element (``penalty=W``; Eq. 59 is ``W = nu (1 - I)``). A structure mask holds entries at zero

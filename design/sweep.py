@@ -189,6 +189,7 @@ def _design_row(A, B, C, Q, R, X0, *, penalty, structure, method, n_modes) -> di
     row: dict[str, Any] = {
         "status": "ok", "message": "" if res.converged else res.message, "J": res.J,
         "converged": bool(res.converged), "iterations": int(res.iterations),
+        "stationarity [-]": float(res.stationarity),
     }
     for (i, j), g in np.ndenumerate(res.G):
         row[f"g{i + 1}{j + 1} [V/V]"] = float(g)
