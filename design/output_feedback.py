@@ -44,9 +44,10 @@ the gradient on the free entries. ``g^T H0^-1 g`` is the decrease of ``J`` that 
 Moerder-Calise step predicts (in units of ``J``), so the rule does not depend on how inputs,
 outputs or ``J`` are scaled. The default ``rtol = 1e-10`` is near the round-off floor of
 ill-conditioned problems (closed-loop eigenvectors conditioned ~1e6, where ``J`` itself is
-accurate to ~1e-10): there the ratio test sees noise, the trust region can collapse a few times
-``rtol`` away, and the result says ``converged=False`` ("trust region collapsed") with the
-``stationarity`` it reached.
+accurate to ~1e-10 only): a Newton step that promises, and changes ``J`` by, less than
+``100 rtol J`` is therefore accepted when it lowers the stationarity measure, not by the
+decrease ratio, which is round-off there. Should the trust region still collapse, the result
+says ``converged=False`` ("trust region collapsed") with the ``stationarity`` it reached.
 
 The penalty of Eq. (59) generalizes to ``gamma(G) = 1/2 sum_ij W_ij G_ij^2`` with a weight per
 element (``penalty=W``; Eq. 59 is ``W = nu (1 - I)``). A structure mask holds entries at zero
@@ -728,6 +729,12 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
             radius = 0.25 * step_norm
         elif rho > 0.75 and step_norm >= 0.99 * radius:
             radius = 2.0 * radius
+        if rho <= 1e-4 and _within_round_off(model, p, trial, predicted, rtol):
+            # the step promises less than 100 rtol and J moved by no more: the ratio test sees
+            # round-off of J, not the model's error; judge the step by the gradient instead
+            problem.complete(trial)
+            if problem.stationarity(trial) < sigma:
+                rho = 1.0
         if rho > 1e-4:
             p = problem.complete(trial)
             model = None
@@ -738,6 +745,20 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
     return p, maxiter, history, converged, (
         "stationarity below rtol" if converged else f"maxiter={maxiter} reached"
     )
+
+
+def _within_round_off(model: _Model, p: _Point, trial: _Point, predicted: float,
+                      rtol: float) -> bool:
+    """A stable trial whose predicted and actual changes of J are both below ``100 rtol J``.
+
+    On ill-conditioned problems (closed-loop eigenvectors conditioned ~1e6) ``J`` carries
+    round-off of ~1e-10 relative, the size of the last Newton step's decrease at the default
+    ``rtol``: the decrease ratio is noise there.
+    """
+    if trial.schur is None or not predicted > 0:
+        return False
+    relative = predicted if model.log else predicted / p.J
+    return relative <= 100 * rtol and abs(trial.J - p.J) <= 100 * rtol * p.J
 
 
 def _trust_region_step(

@@ -67,16 +67,14 @@ def test_placement_sweep_of_1000_designs_locally(local_run, big_sweep):
     res = local_run
     assert res.n_points == 1000 and res.complete and res.n_evaluated == 1000
     assert (res.table["status"] == "ok").sum() == 1000
-    # A few designs sit where J itself is only accurate to ~1e-10 (closed-loop eigenvectors
-    # conditioned ~1e6, energy weights): the ratio test then sees noise, the region collapses
-    # and the optimizer says so ("trust region collapsed", converged False), at a stationarity
-    # a few times rtol = 1e-10. Which designs do depends on round-off: 1 of these 1,000 with
-    # the CG Newton, 1-3 with the exact-Hessian one. Every other design converged.
-    stopped = res.table.loc[~res.table["converged"]]
-    assert len(stopped) <= 5
-    assert (stopped["message"] != "").all()
-    assert (stopped["stationarity [-]"] <= 1e-8).all()  # measured: 1.4e-10 to 2.1e-10
-    assert (res.table.loc[res.table["converged"], "stationarity [-]"] <= 1e-10).all()
+    # Every design converges, also the few where J itself is only accurate to ~1e-10
+    # (closed-loop eigenvectors conditioned ~1e6): there the last Newton step is judged by the
+    # gradient, since the decrease ratio is round-off (without that, 1-3 of these designs,
+    # depending on round-off, stopped with "trust region collapsed" at stationarity 1.4e-10 to
+    # 2.1e-10).
+    assert res.table["converged"].all()
+    assert (res.table["message"] == "").all()
+    assert (res.table["stationarity [-]"] <= 1e-10).all()
     assert res.table["point"].tolist() == list(range(1000))
     # every design stabilizes and adds damping to mode 1 (open loop 0.0178)
     assert (res.table["spectral abscissa [1/s]"] < 0).all()
