@@ -521,7 +521,7 @@ def _verdict(result: InnovationsResult) -> str:
     if not w.white:
         reasons.append(f"innovations not white, {p} < alpha = {w.alpha:g}")
     if not nt.consistent:
-        scale = math.sqrt(nt.mean / result.innovations.shape[1])
+        scale = nt.scale
         reasons.append(f"NIS mean {nt.mean:.4g} outside [{nt.interval[0]:.4g}, "
                        f"{nt.interval[1]:.4g}]: innovations {100 * abs(scale - 1):.3g} % "
                        f"{'larger' if scale > 1 else 'smaller'} than the filter expects")

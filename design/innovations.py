@@ -141,6 +141,12 @@ class NISTest:
     interval: tuple[float, float]
     consistent: bool
 
+    @property
+    def scale(self) -> float:
+        """``sqrt(mean / r)``: the innovations' size over what the filter expects (1 if
+        consistent; 1.01 means 1 % larger, e.g. a stated sensor noise 1 % too small)."""
+        return math.sqrt(self.mean / self.dof)
+
 
 @dataclass(frozen=True, eq=False)
 class InnovationsResult:

@@ -23,7 +23,7 @@ Two methods:
 ``"newton"`` (default)
     Trust-region Newton on ``log J`` over the free gain entries, with the exact Hessian. The
     Hessian is assembled from one eigendecomposition of the closed loop's Schur factor, in which
-    the Lyapunov operator is diagonal, at a cost of ``O(n^2 (m^2 + r^2))`` on top of it: no
+    the Lyapunov operator is diagonal, at a cost of ``O(n^2 m (m + r))`` on top of it: no
     Lyapunov solve beyond the two of the gradient (:meth:`_Problem.hessian`). Each region's
     subproblem is solved exactly (Moré-Sorensen, :func:`_trust_region_step`) in the metric
     ``H0[E] = 2 R E (C L C^T) + W o E`` -- the operator behind the Moerder-Calise step -- so
@@ -725,16 +725,16 @@ def _newton(problem: _Problem, p: _Point, rtol: float, maxiter: int):
             rho = -math.inf
         else:
             rho = model.decrease(trial.J) / predicted
-        if rho < 0.25:
-            radius = 0.25 * step_norm
-        elif rho > 0.75 and step_norm >= 0.99 * radius:
-            radius = 2.0 * radius
         if rho <= 1e-4 and _within_round_off(model, p, trial, predicted, rtol):
             # the step promises less than 100 rtol and J moved by no more: the ratio test sees
             # round-off of J, not the model's error; judge the step by the gradient instead
             problem.complete(trial)
             if problem.stationarity(trial) < sigma:
                 rho = 1.0
+        if rho < 0.25:
+            radius = 0.25 * step_norm
+        elif rho > 0.75 and step_norm >= 0.99 * radius:
+            radius = 2.0 * radius
         if rho > 1e-4:
             p = problem.complete(trial)
             model = None

@@ -5,7 +5,6 @@ Formatting only: the numbers come from :mod:`design.output_feedback` and :mod:`d
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -164,7 +163,7 @@ def innovations_table(result: InnovationsResult) -> pd.DataFrame:
         "NIS low [-]": nis.interval[0],
         "NIS high [-]": nis.interval[1],
         "consistent": nis.consistent,
-        "innovation scale [-]": math.sqrt(nis.mean / result.innovations.shape[1]),
+        "innovation scale [-]": nis.scale,
         "passed": result.passed,
         "lags": w.lags,
         "alpha [-]": w.alpha,

@@ -383,7 +383,6 @@ def simulate_test(
     if excitation in ("burst", "chirp") and nb < 2:
         raise ValueError(f"burst_fraction {burst_fraction} of {N} samples leaves {nb} excited "
                          "samples; at least 2 are needed")
-    nt = 0
     if excitation == "burst":
         if burst_taper is None:
             burst_taper = min(0.01, 0.25 * nb / fs)
@@ -391,6 +390,12 @@ def simulate_test(
         if not 0 <= nt <= nb // 2:
             raise ValueError(f"burst_taper must be in [0, {nb // 2 / fs:g}] s (half the burst "
                              f"of {nb} samples), got {burst_taper!r}")
+        gate = np.zeros(N)  # the generator's on/off envelope
+        gate[:nb] = 1.0
+        if nt > 0:
+            edge = 0.5 * (1.0 - np.cos(np.pi * (np.arange(nt) + 0.5) / nt))
+            gate[:nt] = edge
+            gate[nb - nt:nb] = edge[::-1]
     aa_cutoff = 0.45 * fs if aa_cutoff is None else float(aa_cutoff)
     rng = np.random.default_rng(seed)
     m = len(system.inputs)
@@ -414,12 +419,6 @@ def simulate_test(
         return np.fft.irfft(np.hstack([U, Y]) * F[:, None], n=n, axis=0)
 
     t = np.arange(N) / fs
-    gate = np.zeros(N)
-    gate[:nb] = 1.0
-    if nt > 0:
-        edge = 0.5 * (1.0 - np.cos(np.pi * (np.arange(nt) + 0.5) / nt))
-        gate[:nt] = edge
-        gate[nb - nt:nb] = edge[::-1]
     frames = []
     if excitation == "random":
         n_total = (n_avg + 1) * N // 2
