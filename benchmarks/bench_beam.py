@@ -36,9 +36,9 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import brentq
 
-from ident.beam import build_fe
-from ident.description import load_description, parse_description
-from ident.reduction import normal_modes
+from ident.fe.beam import build_fe
+from ident.fe.description import load_description, parse_description
+from ident.fe.reduction import normal_modes
 
 PAPER = Path(__file__).resolve().parents[1] / "data" / "beam" / "paper_beam.toml"
 N_MODES = 10

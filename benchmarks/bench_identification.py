@@ -32,10 +32,10 @@ sys.path.insert(0, str(ROOT / "data" / "recording"))
 
 from generate import TEST, truth_model  # noqa: E402
 
-from design.analysis import modal_properties  # noqa: E402
-from design.output_feedback import optimal_output_feedback  # noqa: E402
-from design.paper import load_paper_example  # noqa: E402
-from ident.identification import identify  # noqa: E402
+from design.analysis.damping import modal_properties  # noqa: E402
+from design.solvers.output_feedback import optimal_output_feedback  # noqa: E402
+from design.studies.paper import load_paper_example  # noqa: E402
+from ident.update.identification import identify  # noqa: E402
 from ident.virtual_test import simulate_test  # noqa: E402
 
 BAND = {"fmin": 10.0, "fmax": 3900.0}

@@ -33,10 +33,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-import ident.atomic
-import ident.recording
-from ident.recording import ChannelInfo, RecordingWriter, TestSetup
-from ident.uff import write_uff58
+import ident.foundation.atomic
+import ident.recording.writer
+from ident.recording.uff import write_uff58
+from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
 
 CHUNK = 1 << 16
 
@@ -131,7 +131,7 @@ def _mcap_write(path: Path, data: np.ndarray, fs: float) -> None:
 
 _CHILD = """
 import json, sys, time, tracemalloc
-from ident.ingest import ingest
+from ident.recording.ingest import ingest
 src, out, trace = sys.argv[1], sys.argv[2], sys.argv[3] == "trace"
 if trace:
     tracemalloc.start()
@@ -170,16 +170,16 @@ def main(argv=None) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_ingest_") as tmp:
         d = Path(tmp)
-        real_fsync, real_crc = ident.atomic.os.fsync, ident.recording._crc32
+        real_fsync, real_crc = ident.foundation.atomic.os.fsync, ident.recording.writer._crc32
 
         def without_fsync(fn, crc=real_crc):
             def run(path: Path) -> None:
-                ident.atomic.os.fsync = lambda fd: None  # the writer's own cost
-                ident.recording._crc32 = crc
+                ident.foundation.atomic.os.fsync = lambda fd: None  # the writer's own cost
+                ident.recording.writer._crc32 = crc
                 try:
                     fn(path)
                 finally:
-                    ident.atomic.os.fsync, ident.recording._crc32 = real_fsync, real_crc
+                    ident.foundation.atomic.os.fsync, ident.recording.writer._crc32 = real_fsync, real_crc
             return run
 
         mcap = lambda p: _mcap_write(p, data, args.fs)  # noqa: E731
@@ -223,7 +223,7 @@ def main(argv=None) -> int:
                 p.unlink(missing_ok=True)
     table = pd.DataFrame(rows, columns=["step", "input", "throughput [MB/s of samples]",
                                         "vs np.save [-]", "notes"])
-    crc = ident.recording._crc32.__module__
+    crc = ident.recording.writer._crc32.__module__
     print(f"{args.channels} channels x {args.fs:g} Hz x {args.seconds:g} s float32 = {mb:.1f} MB"
           f" of samples; best of {args.repeat} for the array rows; chunk CRC-32 from {crc}\n")
     print(table.to_markdown(index=False, floatfmt=".2f"))

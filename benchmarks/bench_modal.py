@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ident.frf import estimate_frf
-from ident.modal import era, lscf, mac
+from ident.modal.extraction import era, lscf, mac
+from ident.modal.frf import estimate_frf
 from ident.virtual_test import TestSystem, simulate_test
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "paper"

@@ -36,8 +36,8 @@ import numpy as np
 import pandas as pd
 import scipy.linalg
 
-from design.output_feedback import optimal_output_feedback
-from design.paper import load_paper_example
+from design.solvers.output_feedback import optimal_output_feedback
+from design.studies.paper import load_paper_example
 
 
 def modal_system(n_states: int, n_io: int, seed: int, *, rho: float = 1.0):

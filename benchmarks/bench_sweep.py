@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from design.sweep import PlacementSweep, run_sweep
+from design.studies.sweep import PlacementSweep, run_sweep
 from ident import load_description
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # the paper's Table 6, no control

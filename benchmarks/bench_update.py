@@ -33,7 +33,7 @@ import scipy.linalg  # noqa: E402
 import scipy.sparse  # noqa: E402
 import scipy.sparse.linalg  # noqa: E402
 
-from ident.update import _MAX_DENSE_ENTRIES, update_matrices  # noqa: E402
+from ident.update.equation_error import _MAX_DENSE_ENTRIES, update_matrices  # noqa: E402
 
 N_MODES = 10
 

@@ -3,51 +3,36 @@
 ``design`` may import ``ident`` (its model type and validation), never the reverse.
 """
 
-from .analysis import closed_loop_matrix, damping_table, is_stable, modal_properties
-from .innovations import innovations_from_recording, innovations_test
-from .limits import actuator_limits, scale_R_for_limits
-from .lqg import Compensator, lqg, lqg_discrete
-from .output_feedback import (
-    METHODS,
-    NoStabilizingGainError,
-    OutputFeedbackResult,
-    off_diagonal_penalty,
-    optimal_output_feedback,
-    output_feedback_cost,
-)
-from .simulation import TimeResponse, initial_response
-from .spillover import full_beam_model, spillover
-from .statespace import StateSpace, from_model, from_second_order, state_space
-from .sweep import PlacementSweep, RobustnessSweep, WeightSweep, run_sweep
+from ident.foundation.lazy import lazy_exports
 
-__all__ = [
-    "METHODS",
-    "Compensator",
-    "NoStabilizingGainError",
-    "OutputFeedbackResult",
-    "PlacementSweep",
-    "RobustnessSweep",
-    "StateSpace",
-    "TimeResponse",
-    "WeightSweep",
-    "actuator_limits",
-    "closed_loop_matrix",
-    "damping_table",
-    "from_model",
-    "from_second_order",
-    "full_beam_model",
-    "initial_response",
-    "innovations_from_recording",
-    "innovations_test",
-    "is_stable",
-    "lqg",
-    "lqg_discrete",
-    "modal_properties",
-    "off_diagonal_penalty",
-    "optimal_output_feedback",
-    "output_feedback_cost",
-    "run_sweep",
-    "scale_R_for_limits",
-    "spillover",
-    "state_space",
-]
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "closed_loop_matrix": "design.analysis.damping",
+    "damping_table": "design.analysis.damping",
+    "is_stable": "design.analysis.damping",
+    "modal_properties": "design.analysis.damping",
+    "innovations_from_recording": "design.analysis.innovations",
+    "innovations_test": "design.analysis.innovations",
+    "TimeResponse": "design.analysis.simulation",
+    "initial_response": "design.analysis.simulation",
+    "actuator_limits": "design.compensators.limits",
+    "scale_R_for_limits": "design.compensators.limits",
+    "Compensator": "design.compensators.lqg",
+    "lqg": "design.compensators.lqg",
+    "lqg_discrete": "design.compensators.lqg",
+    "full_beam_model": "design.compensators.spillover",
+    "spillover": "design.compensators.spillover",
+    "METHODS": "design.solvers.output_feedback",
+    "NoStabilizingGainError": "design.solvers.output_feedback",
+    "OutputFeedbackResult": "design.solvers.output_feedback",
+    "off_diagonal_penalty": "design.solvers.output_feedback",
+    "optimal_output_feedback": "design.solvers.output_feedback",
+    "output_feedback_cost": "design.solvers.output_feedback",
+    "PlacementSweep": "design.studies.sweep",
+    "RobustnessSweep": "design.studies.sweep",
+    "WeightSweep": "design.studies.sweep",
+    "run_sweep": "design.studies.sweep",
+    "StateSpace": "ident.foundation.statespace",
+    "from_model": "ident.foundation.statespace",
+    "from_second_order": "ident.foundation.statespace",
+    "state_space": "ident.foundation.statespace",
+})

@@ -16,12 +16,11 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 import ident.cli
-from ident.provenance import package_version
+from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
-    from ident.model import StructuralModel
-
-    from .innovations import InnovationsResult
+    from design.analysis.innovations import InnovationsResult
+    from ident.fe.model import StructuralModel
 
 __all__ = ["build_parser", "main"]
 
@@ -109,7 +108,7 @@ def _add_run_command(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .workflow import run_workflow, write_workflow
+    from design.studies.workflow import run_workflow, write_workflow
 
     result = run_workflow(args.recording, args.beam, design=args.design, bands=args.band,
                           fmin=args.fmin, fmax=args.fmax)
@@ -166,9 +165,8 @@ def _add_sweep_command(subparsers: argparse._SubParsersAction) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ident.description import load_description
-
-    from .sweep import PlacementSweep, run_sweep
+    from design.studies.sweep import PlacementSweep, run_sweep
+    from ident.fe.description import load_description
 
     grid = {key: np.linspace(a, b, n) for key, (a, b, n) in args.vary}
     sweep = PlacementSweep.from_description(
@@ -207,17 +205,16 @@ def _spillover(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from ident.atomic import atomic_write_files
-    from ident.description import load_description
-    from ident.model import StructuralModel
-    from ident.provenance import file_sha256, package_version
-
-    from .cases import default_design_file, load_design_file, resolve_case
-    from .output_feedback import optimal_output_feedback
-    from .plots import figure_png
-    from .spillover import full_beam_model, spillover, spillover_table
-    from .sweep_plots import plot_spillover
-    from .tables import render_table
+    from design.analysis.plots import figure_png
+    from design.analysis.tables import render_table
+    from design.compensators.spillover import full_beam_model, spillover, spillover_table
+    from design.solvers.output_feedback import optimal_output_feedback
+    from design.studies.cases import default_design_file, load_design_file, resolve_case
+    from design.studies.sweep_plots import plot_spillover
+    from ident.fe.description import load_description
+    from ident.fe.model import StructuralModel
+    from ident.foundation.atomic import atomic_write_files
+    from ident.foundation.provenance import file_sha256, package_version
 
     model = StructuralModel.load(args.model)
     design = load_design_file(args.design if args.design is not None else default_design_file())
@@ -360,7 +357,7 @@ def _validate_channels(
     the measured channels' units (label to unit); raises ValueError naming the option (and what
     to pass) when a channel is not in the recording's time group.
     """
-    from ident.recording import Recording
+    from ident.recording.writer import Recording
 
     with Recording(recording) as rec:
         g = rec.group(args.group)
@@ -428,13 +425,17 @@ def _validate(args: argparse.Namespace) -> int:
     import numpy as np
     from matplotlib.figure import Figure
 
-    from ident.atomic import atomic_write_files
-    from ident.model import StructuralModel
-    from ident.provenance import provenance_record
-
-    from .innovations import innovations_from_recording, virtual_sensing_table
-    from .plots import figure_png, plot_innovation_autocorrelation, plot_nis, plot_virtual_sensing
-    from .tables import innovations_table, nis_blocks_table, render_table
+    from design.analysis.innovations import innovations_from_recording, virtual_sensing_table
+    from design.analysis.plots import (
+        figure_png,
+        plot_innovation_autocorrelation,
+        plot_nis,
+        plot_virtual_sensing,
+    )
+    from design.analysis.tables import innovations_table, nis_blocks_table, render_table
+    from ident.fe.model import StructuralModel
+    from ident.foundation.atomic import atomic_write_files
+    from ident.foundation.provenance import provenance_record
 
     model = StructuralModel.load(args.model)
     group, sensors, references, measured, units = _validate_channels(model, args.recording,
@@ -510,7 +511,7 @@ def _validate(args: argparse.Namespace) -> int:
 def _verdict(result: InnovationsResult) -> str:
     """The one line ``piezo validate`` ends with: does the model pass, and why not."""
     w, nt = result.whiteness, result.nis_test
-    from .innovations import format_p_value
+    from design.analysis.innovations import format_p_value
 
     p = format_p_value(w.p_value)
     if result.passed:
@@ -529,10 +530,9 @@ def _verdict(result: InnovationsResult) -> str:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from ident.model import StructuralModel
-
-    from .cases import default_design_file, load_design_file
-    from .study import design_study, write_study
+    from design.studies.cases import default_design_file, load_design_file
+    from design.studies.study import design_study, write_study
+    from ident.fe.model import StructuralModel
 
     model = StructuralModel.load(args.model)
     design = load_design_file(args.design if args.design is not None else default_design_file())
@@ -544,7 +544,7 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _print_tables(tables: dict[str, pd.DataFrame]) -> None:
-    from .tables import flatten_columns
+    from design.analysis.tables import flatten_columns
 
     with pd.option_context("display.width", 200, "display.max_columns", 30,
                            "display.float_format", "{:.5g}".format):
@@ -553,20 +553,19 @@ def _print_tables(tables: dict[str, pd.DataFrame]) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from ident.model import StructuralModel
-
-    from .reproduce import (
+    from design.studies.reproduce import (
         DEFAULT_NU,
         default_beam_description,
         reproduce_paper,
         write_reproduction,
     )
+    from ident.fe.model import StructuralModel
 
     if args.beam_model is not None:
         beam = StructuralModel.load(args.beam_model)
     else:
-        from ident.beam import build_model
-        from ident.description import load_description
+        from ident.fe.beam import build_model
+        from ident.fe.description import load_description
 
         path = args.beam if args.beam is not None else default_beam_description()
         beam = build_model(load_description(path), reduction="guyan")

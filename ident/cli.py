@@ -25,7 +25,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 # ---------------------------------------------------------------------------------------------
 def _add_beam_commands(subparsers: argparse._SubParsersAction) -> None:
     """``piezo beam``."""
-    from .beam import REDUCTIONS
+    from ident.fe.beam import REDUCTIONS
 
     p = subparsers.add_parser(
         "beam",
@@ -50,8 +50,8 @@ def _add_beam_commands(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_beam(args: argparse.Namespace) -> int:
     """``piezo beam BEAM.toml [-o MODEL]``: summary on stdout, model file written atomically."""
-    from .beam import build_fe, build_model, frequency_table, patch_table
-    from .description import load_description
+    from ident.fe.beam import build_fe, build_model, frequency_table, patch_table
+    from ident.fe.description import load_description
 
     if args.frequencies < 1:
         raise ValueError(f"--frequencies must be at least 1, got {args.frequencies}")
@@ -214,8 +214,8 @@ def _progress(total: int, desc: str):
 
 
 def _cmd_ingest(args: argparse.Namespace) -> int:
-    from .ingest import detect_format, ingest
-    from .uff import read_uff
+    from ident.recording.ingest import detect_format, ingest
+    from ident.recording.uff import read_uff
 
     total = 0
     for path in args.inputs:
@@ -234,7 +234,7 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from .recording import Recording
+    from ident.recording.writer import Recording
 
     with Recording(args.recording) as rec:
         s = rec.setup
@@ -270,9 +270,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from .model import StructuralModel
-    from .uff import export_uff
-    from .virtual_test import TestSystem, simulate_test
+    from ident.fe.model import StructuralModel
+    from ident.recording.uff import export_uff
+    from ident.virtual_test import TestSystem, simulate_test
 
     if args.model:
         model = StructuralModel.load(args.model)
@@ -299,8 +299,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_frf(args: argparse.Namespace) -> int:
-    from .frf import frf_from_recording
-    from .recording import Recording, add_to_recording
+    from ident.modal.frf import frf_from_recording
+    from ident.recording.writer import Recording, add_to_recording
 
     with Recording(args.recording) as rec:
         frf = frf_from_recording(
@@ -316,7 +316,7 @@ def _cmd_frf(args: argparse.Namespace) -> int:
     if args.plot:
         from matplotlib.figure import Figure
 
-        from .plots import plot_coherence, plot_frf, save_figure
+        from ident.modal.plots import plot_coherence, plot_frf, save_figure
 
         fig = Figure(figsize=(7, 6), layout="constrained")
         ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -327,8 +327,8 @@ def _cmd_frf(args: argparse.Namespace) -> int:
 
 
 def _cmd_modes(args: argparse.Namespace) -> int:
-    from .modal import era, lscf
-    from .recording import Recording, add_to_recording
+    from ident.modal.extraction import era, lscf
+    from ident.recording.writer import Recording, add_to_recording
 
     with Recording(args.recording) as rec:
         frf = rec.read_frf(args.frf)
@@ -355,7 +355,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     if args.plot:
         from matplotlib.figure import Figure
 
-        from .plots import plot_stabilization, save_figure
+        from ident.modal.plots import plot_stabilization, save_figure
 
         fig = Figure(figsize=(8, 5), layout="constrained")
         plot_stabilization(res.stabilization, frf=frf, modes=res, ax=fig.add_subplot())
@@ -364,8 +364,8 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_uff(args: argparse.Namespace) -> int:
-    from .recording import Recording
-    from .uff import export_uff
+    from ident.recording.uff import export_uff
+    from ident.recording.writer import Recording
 
     with Recording(args.recording) as rec:
         groups = [] if args.only == "frf" else (args.group or list(rec.groups))
@@ -379,7 +379,7 @@ def _cmd_export_uff(args: argparse.Namespace) -> int:
 
 
 def _cmd_repair(args: argparse.Namespace) -> int:
-    from .recording import repair_recording
+    from ident.recording.writer import repair_recording
 
     report = repair_recording(args.recording, args.output)
     state = "complete (nothing was cut off)" if report.complete else (
@@ -425,8 +425,8 @@ def _add_identification_commands(subparsers: argparse._SubParsersAction) -> None
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from .atomic import atomic_write_bytes, atomic_write_text
-    from .identification import identification_report, identify
+    from ident.foundation.atomic import atomic_write_bytes, atomic_write_text
+    from ident.update.identification import identification_report, identify
 
     result = identify(args.recording, args.beam, bands=args.band, fmin=args.fmin,
                       fmax=args.fmax)

@@ -35,11 +35,11 @@ from typing import Any, Literal
 import numpy as np
 import scipy.signal
 
-from .modal import ModalResult, modes_from_state_space
-from .model import StructuralModel
-from .provenance import provenance_record
-from .recording import ChannelInfo, RecordingWriter, TestSetup
-from .validation import ShapeError, as_float_array, check_choice
+from ident.fe.model import StructuralModel
+from ident.foundation.provenance import provenance_record
+from ident.foundation.validation import ShapeError, as_float_array, check_choice
+from ident.modal.extraction import ModalResult, modes_from_state_space
+from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
 
 __all__ = ["EXCITATIONS", "SimulatedTest", "TestSystem", "simulate_test"]
 

@@ -14,13 +14,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from design.analysis import modal_properties
-from design.innovations import innovations_from_recording
-from design.output_feedback import optimal_output_feedback
-from design.paper import load_paper_example
-from design.workflow import run_workflow, write_workflow
+from design.analysis.damping import modal_properties
+from design.analysis.innovations import innovations_from_recording
+from design.solvers.output_feedback import optimal_output_feedback
+from design.studies.paper import load_paper_example
+from design.studies.workflow import run_workflow, write_workflow
 from ident import StructuralModel, build_model, load_description
-from ident.identification import identify
+from ident.update.identification import identify
 
 BAND = {"fmin": 10.0, "fmax": 3900.0}  # the README command's band
 

@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ident.beam import build_model
-from ident.calibration import calibrate_modes
-from ident.description import load_description
+from ident.fe.beam import build_model
+from ident.fe.calibration import calibrate_modes
+from ident.fe.description import load_description
 from ident.virtual_test import simulate_test
 
 HERE = Path(__file__).resolve().parent

@@ -13,9 +13,8 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from ident.validation import as_float_array
-
-from .statespace import state_space
+from ident.foundation.statespace import state_space
+from ident.foundation.validation import as_float_array
 
 __all__ = [
     "closed_loop_matrix",

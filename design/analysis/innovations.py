@@ -60,10 +60,9 @@ import pandas as pd
 import scipy.linalg
 import scipy.stats
 
-from ident.model import StructuralModel
-from ident.validation import as_float_array, check_positive_definite
-
-from .lqg import _scale, discrete_noise, run_kalman_filter, zoh
+from design.compensators.lqg import _scale, discrete_noise, run_kalman_filter, zoh
+from ident.fe.model import StructuralModel
+from ident.foundation.validation import as_float_array, check_positive_definite
 
 __all__ = [
     "InnovationsResult",
@@ -592,7 +591,7 @@ def innovations_from_recording(
         The result and the measured outputs ``(N, p)`` of ``measured`` (for
         :func:`virtual_sensing_table`).
     """
-    from ident.recording import Recording
+    from ident.recording.writer import Recording
 
     if not isinstance(model, StructuralModel):
         raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")

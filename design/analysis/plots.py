@@ -16,13 +16,12 @@ from matplotlib.container import BarContainer
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ident.atomic import atomic_write_bytes
-from ident.validation import check_choice
-
-from .simulation import TimeResponse
+from design.analysis.simulation import TimeResponse
+from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.validation import check_choice
 
 if TYPE_CHECKING:
-    from .innovations import InnovationsResult, NISTest, WhitenessTest
+    from design.analysis.innovations import InnovationsResult, NISTest, WhitenessTest
 
 __all__ = [
     "figure_png",
@@ -147,7 +146,7 @@ def plot_innovation_autocorrelation(
     list of matplotlib.lines.Line2D
         ``rho(j)``, then the upper and lower band ``+-z_{1-alpha/2} / sqrt(N r)``.
     """
-    from .innovations import format_p_value
+    from design.analysis.innovations import format_p_value
 
     ax = _axes(ax)
     lags = np.arange(1, whiteness.lags + 1)

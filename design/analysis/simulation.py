@@ -16,10 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ident.model import StructuralModel
-from ident.validation import as_float_array
-
-from .statespace import state_space
+from ident.fe.model import StructuralModel
+from ident.foundation.statespace import state_space
+from ident.foundation.validation import as_float_array
 
 __all__ = [
     "TimeResponse",

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 import scipy.stats
 
-from ident.atomic import atomic_write_text
+from ident.foundation.atomic import atomic_write_text
 
 if TYPE_CHECKING:
-    from .innovations import InnovationsResult
+    from design.analysis.innovations import InnovationsResult
 
 __all__ = [
     "flatten_columns",

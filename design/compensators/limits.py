@@ -30,10 +30,9 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from ident.validation import as_float_array
-
-from .output_feedback import OutputFeedbackResult, optimal_output_feedback
-from .simulation import TimeResponse, initial_response
+from design.analysis.simulation import TimeResponse, initial_response
+from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_feedback
+from ident.foundation.validation import as_float_array
 
 __all__ = [
     "AMPLIFIER_RMS_LIMIT",

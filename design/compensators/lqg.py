@@ -68,14 +68,13 @@ import pandas as pd
 import scipy.linalg
 from filterpy.kalman import KalmanFilter
 
-from ident.validation import (
+from design.analysis.simulation import TimeResponse, default_time_step
+from ident.foundation.validation import (
     ShapeError,
     as_float_array,
     check_positive_definite,
     check_positive_semidefinite,
 )
-
-from .simulation import TimeResponse, default_time_step
 
 __all__ = [
     "ClosedLoop",

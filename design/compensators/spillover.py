@@ -47,11 +47,10 @@ import numpy as np
 import pandas as pd
 import scipy.linalg
 
-from ident.beam import build_fe, build_model
-from ident.description import BeamDescription, parse_description
-from ident.model import StructuralModel
-
-from .lqg import ClosedLoop, Compensator, _as_compensator, closed_loop
+from design.compensators.lqg import ClosedLoop, Compensator, _as_compensator, closed_loop
+from ident.fe.beam import build_fe, build_model
+from ident.fe.description import BeamDescription, parse_description
+from ident.fe.model import StructuralModel
 
 __all__ = [
     "ROLES",

@@ -78,15 +78,14 @@ import scipy.linalg
 import scipy.optimize
 from scipy.linalg import lapack
 
-from ident.validation import (
+from design.solvers.lyapunov import SchurLyapunov
+from ident.foundation.validation import (
     ShapeError,
     as_float_array,
     check_choice,
     check_positive_definite,
     check_positive_semidefinite,
 )
-
-from .lyapunov import SchurLyapunov
 
 __all__ = [
     "METHODS",

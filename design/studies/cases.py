@@ -34,9 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from ident.provenance import file_sha256
-
-from .output_feedback import METHODS, off_diagonal_penalty
+from design.solvers.output_feedback import METHODS, off_diagonal_penalty
+from ident.foundation.provenance import file_sha256
 
 __all__ = [
     "DesignCase",
@@ -123,7 +122,7 @@ class ResolvedCase:
 
 def default_design_file() -> Path:
     """``data/design/paper_cases.toml``: the paper's three Q cases (Table 3), R = X0 = I."""
-    return Path(__file__).resolve().parents[1] / "data" / "design" / "paper_cases.toml"
+    return Path(__file__).resolve().parents[2] / "data" / "design" / "paper_cases.toml"
 
 
 def load_design_file(path: str | os.PathLike[str]) -> DesignFile:

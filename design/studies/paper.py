@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 import pandas as pd
 
-from ident.provenance import file_sha256
+from ident.foundation.provenance import file_sha256
 
 __all__ = ["PaperExample", "default_data_dir", "load_paper_example", "printed_unit"]
 
@@ -70,7 +70,7 @@ class PaperExample:
 
 def default_data_dir() -> Path:
     """``data/paper`` of the source tree (the project is installed in editable mode)."""
-    return Path(__file__).resolve().parents[1] / "data" / "paper"
+    return Path(__file__).resolve().parents[2] / "data" / "paper"
 
 
 def _gains(df: pd.DataFrame) -> dict[str, np.ndarray]:

@@ -30,16 +30,19 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ident.atomic import atomic_write_files
-from ident.model import StructuralModel
-from ident.provenance import package_version
-
-from .analysis import damping_table
-from .output_feedback import off_diagonal_penalty, optimal_output_feedback, output_feedback_cost
-from .paper import PaperExample, load_paper_example
-from .plots import figure_png, plot_response
-from .simulation import TimeResponse, initial_response, pluck_state
-from .tables import flatten_columns, gain_comparison, paper_comparison, render_table
+from design.analysis.damping import damping_table
+from design.analysis.plots import figure_png, plot_response
+from design.analysis.simulation import TimeResponse, initial_response, pluck_state
+from design.analysis.tables import flatten_columns, gain_comparison, paper_comparison, render_table
+from design.solvers.output_feedback import (
+    off_diagonal_penalty,
+    optimal_output_feedback,
+    output_feedback_cost,
+)
+from design.studies.paper import PaperExample, load_paper_example
+from ident.fe.model import StructuralModel
+from ident.foundation.atomic import atomic_write_files
+from ident.foundation.provenance import package_version
 
 __all__ = [
     "ReproduceResult",
@@ -72,7 +75,7 @@ class ReproduceResult:
 
 def default_beam_description() -> Path:
     """``data/beam/paper_beam.toml`` of the source tree: the paper's test beam."""
-    return Path(__file__).resolve().parents[1] / "data" / "beam" / "paper_beam.toml"
+    return Path(__file__).resolve().parents[2] / "data" / "beam" / "paper_beam.toml"
 
 
 def paper_initial_state(example: PaperExample, beam: StructuralModel | None) -> tuple:

@@ -17,16 +17,15 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ident.atomic import atomic_write_files
-from ident.model import StructuralModel
-from ident.provenance import package_version
-
-from .analysis import damping_table
-from .cases import DesignFile, ResolvedCase, resolve_case
-from .output_feedback import OutputFeedbackResult, optimal_output_feedback
-from .plots import figure_png, plot_damping, plot_response
-from .simulation import TimeResponse, initial_response, pluck_state
-from .tables import render_table
+from design.analysis.damping import damping_table
+from design.analysis.plots import figure_png, plot_damping, plot_response
+from design.analysis.simulation import TimeResponse, initial_response, pluck_state
+from design.analysis.tables import render_table
+from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_feedback
+from design.studies.cases import DesignFile, ResolvedCase, resolve_case
+from ident.fe.model import StructuralModel
+from ident.foundation.atomic import atomic_write_files
+from ident.foundation.provenance import package_version
 
 __all__ = ["DesignStudy", "design_study", "gain_table", "write_study"]
 

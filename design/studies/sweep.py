@@ -64,19 +64,18 @@ import pandas as pd
 import scipy.linalg
 import scipy.stats
 
-from ident.atomic import atomic_write_bytes, atomic_write_text
-from ident.beam import REDUCTIONS, build_fe, build_model
-from ident.description import BeamDescription, DescriptionError, parse_description
-from ident.provenance import provenance_record
-from ident.validation import as_float_array, check_choice
-
-from .lqg import match_modes
-from .output_feedback import (
+from design.compensators.lqg import match_modes
+from design.solvers.output_feedback import (
     METHODS,
     NoStabilizingGainError,
     off_diagonal_penalty,
     optimal_output_feedback,
 )
+from ident.fe.beam import REDUCTIONS, build_fe, build_model
+from ident.fe.description import BeamDescription, DescriptionError, parse_description
+from ident.foundation.atomic import atomic_write_bytes, atomic_write_text
+from ident.foundation.provenance import provenance_record
+from ident.foundation.validation import as_float_array, check_choice
 
 __all__ = [
     "PATCH_KEYS",
@@ -783,8 +782,8 @@ def _finish(folder: Path, sweep: Sweep, figure: bool) -> pd.DataFrame:
     table = load_sweep_table(folder)
     atomic_write_text(folder / "results.csv", table.to_csv(index=False))
     if figure and len(table):
-        from .plots import figure_png
-        from .sweep_plots import sweep_figure
+        from design.analysis.plots import figure_png
+        from design.studies.sweep_plots import sweep_figure
 
         fig = sweep_figure(table, sweep)
         if fig is not None:

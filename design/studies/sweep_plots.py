@@ -14,9 +14,9 @@ from matplotlib.container import BarContainer
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .limits import ActuatorLimitCheck
-from .simulation import TimeResponse
-from .spillover import SpilloverResult
+from design.analysis.simulation import TimeResponse
+from design.compensators.limits import ActuatorLimitCheck
+from design.compensators.spillover import SpilloverResult
 
 __all__ = [
     "plot_actuator_voltage",

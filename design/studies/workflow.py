@@ -16,15 +16,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from ident.atomic import atomic_write_files
-from ident.identification import Identification, identification_report, identify
-from ident.provenance import file_sha256, package_version
-
-from .cases import DesignFile, default_design_file, load_design_file
-from .paper import load_paper_example
-from .plots import figure_png
-from .study import DesignStudy, design_study, gain_table, study_figures
-from .tables import flatten_columns, paper_comparison, render_table
+from design.analysis.plots import figure_png
+from design.analysis.tables import flatten_columns, paper_comparison, render_table
+from design.studies.cases import DesignFile, default_design_file, load_design_file
+from design.studies.paper import load_paper_example
+from design.studies.study import DesignStudy, design_study, gain_table, study_figures
+from ident.foundation.atomic import atomic_write_files
+from ident.foundation.provenance import file_sha256, package_version
+from ident.update.identification import Identification, identification_report, identify
 
 __all__ = ["WorkflowResult", "run_workflow", "table6_comparison", "write_workflow"]
 

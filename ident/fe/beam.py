@@ -34,17 +34,17 @@ import numpy as np
 import pandas as pd
 import scipy.sparse
 
-from .description import POSITION_RTOL, BeamDescription, Patch
-from .model import StructuralModel
-from .piezo import (
+from ident.fe.description import POSITION_RTOL, BeamDescription, Patch
+from ident.fe.model import StructuralModel
+from ident.fe.piezo import (
     actuator_constant,
     actuator_location_matrix,
     sensor_constant,
     sensor_location_matrix,
 )
-from .provenance import provenance_record
-from .reduction import NormalModes, ReductionError, guyan, normal_modes, serep
-from .validation import as_float_array, check_choice
+from ident.fe.reduction import NormalModes, ReductionError, guyan, normal_modes, serep
+from ident.foundation.provenance import provenance_record
+from ident.foundation.validation import as_float_array, check_choice
 
 __all__ = [
     "REDUCTIONS",

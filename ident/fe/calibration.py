@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from .model import StructuralModel
-from .validation import as_float_array
+from ident.fe.model import StructuralModel
+from ident.foundation.validation import as_float_array
 
 __all__ = ["calibrate_modes"]
 

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import StructuralModel
-from .validation import ShapeError, as_float_array
+from ident.fe.model import StructuralModel
+from ident.foundation.validation import ShapeError, as_float_array
 
 __all__ = ["ConditionedSystem", "conditioned_system"]
 

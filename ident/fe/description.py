@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .model import freeze_mapping, thaw_mapping
+from ident.fe.model import freeze_mapping, thaw_mapping
 
 __all__ = [
     "BOUNDARY_TYPES",

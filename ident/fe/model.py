@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .atomic import atomic_write_bytes
-from .validation import as_float_array, check_choice, check_labels, check_symmetric
+from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.validation import as_float_array, check_choice, check_labels, check_symmetric
 
 __all__ = [
     "MODEL_FORMAT",

@@ -51,8 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .description import PiezoMaterial
-from .validation import as_float_array
+from ident.fe.description import PiezoMaterial
+from ident.foundation.validation import as_float_array
 
 __all__ = [
     "EquivalentConstants",

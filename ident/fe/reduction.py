@@ -36,7 +36,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from .validation import ShapeError, as_float_array, check_symmetric
+from ident.foundation.validation import ShapeError, as_float_array, check_symmetric
 
 __all__ = [
     "NormalModes",

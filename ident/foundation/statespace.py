@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ident.model import StructuralModel
-from ident.validation import as_float_array
+from ident.fe.model import StructuralModel
+from ident.foundation.validation import as_float_array
 
 __all__ = ["StateSpace", "from_model", "from_second_order", "state_space"]
 

@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .modal import mac
-from .validation import ShapeError, as_float_array, check_symmetric
+from ident.foundation.validation import ShapeError, as_float_array, check_symmetric
+from ident.modal.extraction import mac
 
 __all__ = [
     "ModePairing",

@@ -48,9 +48,9 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from .atomic import atomic_write_text
-from .frf import FRFData
-from .validation import ShapeError, as_float_array, check_choice
+from ident.foundation.atomic import atomic_write_text
+from ident.foundation.validation import ShapeError, as_float_array, check_choice
+from ident.modal.frf import FRFData
 
 __all__ = [
     "METHODS",

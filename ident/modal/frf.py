@@ -31,10 +31,10 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from .validation import ShapeError, as_float_array, check_choice, check_labels
+from ident.foundation.validation import ShapeError, as_float_array, check_choice, check_labels
 
 if TYPE_CHECKING:
-    from .recording import Recording
+    from ident.recording.writer import Recording
 
 _WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponential"}
 

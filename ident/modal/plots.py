@@ -15,9 +15,9 @@ from matplotlib.collections import PathCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .atomic import atomic_write_bytes
-from .frf import FRFData
-from .modal import STATUS_LABELS, ModalResult, StabilizationDiagram
+from ident.foundation.atomic import atomic_write_bytes
+from ident.modal.extraction import STATUS_LABELS, ModalResult, StabilizationDiagram
+from ident.modal.frf import FRFData
 
 __all__ = ["plot_coherence", "plot_frf", "plot_stabilization", "save_figure"]
 

@@ -40,8 +40,8 @@ import numpy as np
 import pandas as pd
 import scipy.linalg
 
-from .modal import ModalResult
-from .model import StructuralModel
+from ident.fe.model import StructuralModel
+from ident.modal.extraction import ModalResult
 
 __all__ = ["ModalScaling", "scale_to_residues"]
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .recording import ChannelInfo, UnitError, normalize_unit
+from ident.recording.writer import ChannelInfo, UnitError, normalize_unit
 
 __all__ = ["CSVError", "CSVFile", "iter_csv", "read_csv_header"]
 

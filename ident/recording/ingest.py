@@ -20,11 +20,11 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from .daqcsv import iter_csv, read_csv_header
-from .provenance import package_version
-from .recording import ChannelInfo, RecordingWriter, TestSetup
-from .uff import UFFFile, read_uff
-from .validation import check_choice
+from ident.foundation.provenance import package_version
+from ident.foundation.validation import check_choice
+from ident.recording.daqcsv import iter_csv, read_csv_header
+from ident.recording.uff import UFFFile, read_uff
+from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
 
 __all__ = ["FORMATS", "detect_format", "ingest", "load_channel_map"]
 

@@ -38,10 +38,10 @@ from pyuff.datasets.dataset_151 import _extract151
 from pyuff.datasets.dataset_164 import _extract164
 from pyuff.datasets.dataset_2411 import _extract2411
 
-from .atomic import atomic_output
-from .frf import FRFData
-from .modal import ModalResult
-from .recording import ChannelInfo, Recording, UnitError, normalize_unit
+from ident.foundation.atomic import atomic_output
+from ident.modal.extraction import ModalResult
+from ident.modal.frf import FRFData
+from ident.recording.writer import ChannelInfo, Recording, UnitError, normalize_unit
 
 __all__ = [
     "DIRECTIONS",

@@ -70,16 +70,16 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk
 
-from .atomic import atomic_output
-from .frf import FRFData
+from ident.foundation.atomic import atomic_output
+from ident.modal.frf import FRFData
 
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
     from zlib_ng.zlib_ng import crc32 as _crc32
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
-from .modal import ModalResult
-from .provenance import package_version
-from .validation import check_choice
+from ident.foundation.provenance import package_version
+from ident.foundation.validation import check_choice
+from ident.modal.extraction import ModalResult
 
 __all__ = [
     "DESCRIPTOR_ENCODING",

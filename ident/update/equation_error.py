@@ -149,17 +149,17 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from .expansion import pair_modes
-from .modal import mac
-from .model import StructuralModel, thaw_mapping
-from .reduction import normal_modes
-from .validation import (
+from ident.fe.model import StructuralModel, thaw_mapping
+from ident.fe.reduction import normal_modes
+from ident.foundation.validation import (
     ShapeError,
     as_float_array,
     check_choice,
     check_positive_definite,
     check_symmetric,
 )
+from ident.modal.expansion import pair_modes
+from ident.modal.extraction import mac
 
 __all__ = [
     "METHODS",

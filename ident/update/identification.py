@@ -34,17 +34,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .beam import build_model
-from .description import load_description
-from .expansion import coordinates_from_outputs
-from .frf import FRFData, frf_from_recording
-from .modal import ModalResult, extract_modes, real_normal_shapes
-from .model import StructuralModel
-from .provenance import file_sha256, package_version
-from .recording import Recording
-from .scaling import ModalScaling, scale_to_residues
-from .update import UpdateResult, UpdateTables, update_model, update_tables
-from .validation import check_choice
+from ident.fe.beam import build_model
+from ident.fe.description import load_description
+from ident.fe.model import StructuralModel
+from ident.foundation.provenance import file_sha256, package_version
+from ident.foundation.validation import check_choice
+from ident.modal.expansion import coordinates_from_outputs
+from ident.modal.extraction import ModalResult, extract_modes, real_normal_shapes
+from ident.modal.frf import FRFData, frf_from_recording
+from ident.modal.scaling import ModalScaling, scale_to_residues
+from ident.recording.writer import Recording
+from ident.update.equation_error import UpdateResult, UpdateTables, update_model, update_tables
 
 __all__ = ["Identification", "identification_report", "identify"]
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from design.analysis import closed_loop_matrix, damping_table, is_stable, modal_properties
-from design.simulation import initial_response, settling_time
+from design.analysis.damping import closed_loop_matrix, damping_table, is_stable, modal_properties
+from design.analysis.simulation import initial_response, settling_time
 
 
 def _oscillators(omega, zeta):

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.cases import (
+from design.studies.cases import (
     DesignFileError,
     default_design_file,
     load_design_file,
     parse_design,
     resolve_case,
 )
-from design.paper import load_paper_example
+from design.studies.paper import load_paper_example
 
 
 def test_shipped_design_is_the_papers_table3():

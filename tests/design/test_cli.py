@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from design.cli import main
-from design.paper import default_data_dir
-from ident.provenance import file_sha256
+from design.studies.paper import default_data_dir
+from ident.foundation.provenance import file_sha256
 
 
 def test_reproduce_writes_tables_and_figures(tmp_path, capsys):

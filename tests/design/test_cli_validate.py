@@ -12,10 +12,10 @@ import pytest
 import scipy.linalg
 
 from design.cli import main
-from design.spillover import with_modal_damping
+from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
-from ident.provenance import file_sha256, package_version
-from ident.recording import ChannelInfo
+from ident.foundation.provenance import file_sha256, package_version
+from ident.recording.writer import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # Table 6, no control

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from design.innovations import (
+from design.analysis.innovations import (
     free_decay_segments,
     innovations_from_recording,
     innovations_test,
@@ -18,9 +18,9 @@ from design.innovations import (
     virtual_sensing_table,
     whiteness_test,
 )
-from design.spillover import with_modal_damping
+from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
-from ident.recording import ChannelInfo
+from ident.recording.writer import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # Table 6, no control
@@ -202,8 +202,8 @@ def test_bad_input(model, recording):
 
 
 def test_nis_blocks_follow_the_segments_and_p_values_print(model, recording):
-    from design.innovations import format_p_value
-    from design.tables import nis_blocks_table
+    from design.analysis.innovations import format_p_value
+    from design.analysis.tables import nis_blocks_table
 
     path, _ = recording
     res, _ = _validate(model, path)

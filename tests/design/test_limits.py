@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.limits import (
+from design.analysis.simulation import TimeResponse, initial_response, pluck_state
+from design.compensators.limits import (
     AMPLIFIER_RMS_LIMIT,
     actuator_limits,
     limit_table,
     scale_R_for_limits,
 )
-from design.output_feedback import optimal_output_feedback
-from design.paper import load_paper_example
-from design.simulation import TimeResponse, initial_response, pluck_state
+from design.solvers.output_feedback import optimal_output_feedback
+from design.studies.paper import load_paper_example
 from ident import build_model, load_description
 
 EX = load_paper_example()
@@ -110,7 +110,7 @@ def test_bad_input(kwargs, match):
 
 
 def test_voltage_figure():
-    from design.sweep_plots import plot_actuator_voltage
+    from design.studies.sweep_plots import plot_actuator_voltage
 
     resp = _sine_response(150.0, 50.0, periods=2, per_period=16)
     chk = actuator_limits(resp, limit_rms=100.0, limit_peak=200.0)

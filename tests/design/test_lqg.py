@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from design.lqg import (
+from design.compensators.lqg import (
     Compensator,
     _scale,
     closed_loop,
@@ -22,8 +22,8 @@ from design.lqg import (
     run_kalman_filter,
     zoh,
 )
-from design.output_feedback import output_feedback_cost
-from design.paper import load_paper_example
+from design.solvers.output_feedback import output_feedback_cost
+from design.studies.paper import load_paper_example
 
 EX = load_paper_example()
 A, B, C = EX.A, EX.B, EX.C
@@ -248,7 +248,7 @@ def test_bad_dt():
 
 
 def test_time_histories_static_and_lqg(data_dir):
-    from design.simulation import initial_response, pluck_state
+    from design.analysis.simulation import initial_response, pluck_state
     from ident import build_model, load_description
 
     beam = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))

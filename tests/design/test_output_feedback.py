@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from design.output_feedback import (
+from design.solvers.output_feedback import (
     NoStabilizingGainError,
     _balance,
     _Problem,
@@ -16,7 +16,7 @@ from design.output_feedback import (
     optimal_output_feedback,
     output_feedback_cost,
 )
-from design.paper import load_paper_example
+from design.studies.paper import load_paper_example
 
 EX = load_paper_example()
 R, X0 = EX.R, EX.X0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.analysis import damping_table
-from design.paper import load_paper_example, printed_unit
+from design.analysis.damping import damping_table
+from design.studies.paper import load_paper_example, printed_unit
 
 EX = load_paper_example()
 

@@ -6,9 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.lqg import closed_loop
-from design.paper import load_paper_example
-from design.spillover import (
+from design.compensators.lqg import closed_loop
+from design.compensators.spillover import (
     full_beam_model,
     mesh_for_elements,
     modal_state_space,
@@ -16,6 +15,7 @@ from design.spillover import (
     spillover_table,
     with_modal_damping,
 )
+from design.studies.paper import load_paper_example
 from ident import build_fe, build_model, load_description
 
 EX = load_paper_example()
@@ -126,7 +126,7 @@ def test_missing_sensor_label(models):
 
 
 def test_spillover_figure(models):
-    from design.sweep_plots import plot_spillover
+    from design.studies.sweep_plots import plot_spillover
 
     reduced, full = models
     lines = plot_spillover(spillover(reduced, full, GA, margins=False), n_modes=20)
@@ -140,7 +140,7 @@ def test_lqg_compensator_modes_are_told_apart(models, discrete):
     """An observer-based compensator designed on the reduced model adds its own modes; with a
     discrete one (20 kHz) the high FE modes alias in frequency, and still every full-model mode
     is classed by its continuous rank."""
-    from design.lqg import lqg, lqg_discrete
+    from design.compensators.lqg import lqg, lqg_discrete
 
     reduced, full = models
     A, B, C = reduced.state_space()

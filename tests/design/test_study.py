@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from design.cases import parse_design
-from design.study import design_study, write_study
+from design.studies.cases import parse_design
+from design.studies.study import design_study, write_study
 from ident import StructuralModel
 
 

@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from design.output_feedback import optimal_output_feedback
-from design.paper import load_paper_example
-from design.sweep import (
+from design.solvers.output_feedback import optimal_output_feedback
+from design.studies.paper import load_paper_example
+from design.studies.sweep import (
     PlacementSweep,
     RobustnessSweep,
     SweepFolderError,
@@ -127,7 +127,7 @@ def test_resume_after_a_partial_run_repeats_nothing(beam, tmp_path):
 
 _KILLED_SCRIPT = textwrap.dedent("""
     import numpy as np
-    from design.sweep import PlacementSweep, run_sweep
+    from design.studies.sweep import PlacementSweep, run_sweep
     from ident import load_description
     beam = load_description({beam!r})
     grid = {{"pair1.position": np.linspace(0.0, 0.08, 20),
@@ -250,7 +250,7 @@ def test_monte_carlo_probability_of_instability(tmp_path):
 
 
 def test_sweep_figures(local_run):
-    from design.sweep_plots import plot_robustness, plot_sweep
+    from design.studies.sweep_plots import plot_robustness, plot_sweep
 
     lines = plot_sweep(local_run.table, "pair1.position [m]", by="pair2.position [m]")
     assert len(lines) == 10  # one per pair2 position

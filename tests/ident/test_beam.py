@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from ident.beam import (
+from ident.fe.beam import (
     beam_element_mass,
     beam_element_stiffness,
     build_fe,
     build_model,
     hermite_shape,
 )
-from ident.description import load_description, parse_description
-from ident.provenance import file_sha256
+from ident.fe.description import load_description, parse_description
+from ident.foundation.provenance import file_sha256
 
 L = 0.2286  # the paper's beam: 22.86 cm, 1.65 x 0.44 cm aluminium (data/beam/paper_beam.toml)
 E, RHO, B, T = 68.9e9, 2700.0, 0.0165, 0.0044
@@ -296,7 +296,7 @@ def test_paper_model_for_the_design(data_dir):
 
 
 def test_model_file_round_trip_is_bit_exact(data_dir, tmp_path):
-    from ident.model import StructuralModel
+    from ident.fe.model import StructuralModel
 
     desc = load_description(data_dir / "beam" / "paper_beam.toml")
     for reduction in ("guyan", "serep", "none"):
@@ -309,7 +309,7 @@ def test_model_file_round_trip_is_bit_exact(data_dir, tmp_path):
 
 
 def test_damping_options(paper_raw):
-    from ident.reduction import normal_modes
+    from ident.fe.reduction import normal_modes
 
     zeta = [0.0178, 0.0041, 0.0038]  # Table 6's first three, no control
     model = build_model(parse_description({**paper_raw, "damping": {"model": "modal",

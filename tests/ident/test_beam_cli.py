@@ -11,9 +11,9 @@ import pytest
 import scipy.linalg
 
 from design.cli import main
-from ident.beam import build_model
-from ident.description import load_description
-from ident.model import StructuralModel
+from ident.fe.beam import build_model
+from ident.fe.description import load_description
+from ident.fe.model import StructuralModel
 
 
 def _toml(value) -> str:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.beam import build_model
-from ident.calibration import calibrate_modes
-from ident.description import load_description
+from ident.fe.beam import build_model
+from ident.fe.calibration import calibrate_modes
+from ident.fe.description import load_description
 
 TABLE6_OMEGA = [375.98, 2330.2, 6535.8, 12919.0, 20753.0]
 TABLE6_ZETA = [0.0178, 0.0041, 0.0038, 0.0022, 0.0023]

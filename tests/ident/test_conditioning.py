@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ident.beam import build_model
-from ident.conditioning import conditioned_system
-from ident.description import load_description, parse_description
+from ident.fe.beam import build_model
+from ident.fe.conditioning import conditioned_system
+from ident.fe.description import load_description, parse_description
 
 
 @pytest.fixture(scope="module")

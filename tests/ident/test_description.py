@@ -8,7 +8,7 @@ import tomllib
 
 import pytest
 
-from ident.description import DescriptionError, load_description, parse_description
+from ident.fe.description import DescriptionError, load_description, parse_description
 
 
 @pytest.fixture(scope="module")

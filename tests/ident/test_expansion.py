@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.expansion import expand_dynamic, expand_serep, pair_modes
-from ident.modal import mac
-from ident.reduction import guyan
+from ident.fe.reduction import guyan
+from ident.modal.expansion import expand_dynamic, expand_serep, pair_modes
+from ident.modal.extraction import mac
 
 # Expansions of exact data are exact up to rounding: a relative 1e-10 leaves room for the
 # condition of the small solves (below 1e4 here) times the float64 rounding of ~1e-16.
@@ -103,9 +103,9 @@ def test_dynamic_expansion_at_a_resonance_of_the_held_model_is_an_error():
 
 def test_coordinates_from_outputs_round_trip(data_dir):
     """Shapes measured at the translations of a Guyan-reduced beam give back its rotations."""
-    from ident.beam import build_model
-    from ident.description import load_description
-    from ident.expansion import coordinates_from_outputs
+    from ident.fe.beam import build_model
+    from ident.fe.description import load_description
+    from ident.modal.expansion import coordinates_from_outputs
 
     model = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
     A, _, _ = model.state_space()

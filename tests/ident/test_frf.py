@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ident.frf import FRFData, WelchAverager, detect_impacts, estimate_frf
+from ident.modal.frf import FRFData, WelchAverager, detect_impacts, estimate_frf
 
 FS = 1000.0
 N = 512

@@ -10,9 +10,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from ident.ingest import detect_format, ingest, load_channel_map
-from ident.recording import Recording
-from ident.uff import write_uff58
+from ident.recording.ingest import detect_format, ingest, load_channel_map
+from ident.recording.uff import write_uff58
+from ident.recording.writer import Recording
 
 FS = 2048.0
 

@@ -6,8 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ident.frf import FRFData
-from ident.modal import (
+from ident.modal.extraction import (
     STATUS_LABELS,
     ModalResult,
     SelectionCriteria,
@@ -19,6 +18,7 @@ from ident.modal import (
     modes_from_state_space,
     mpc,
 )
+from ident.modal.frf import FRFData
 
 # A 3-DOF chain with non-proportional damping (a damper to ground at DOF 1 only): complex modes.
 M = np.diag([1.0, 2.0, 1.5])
@@ -234,7 +234,7 @@ def test_accuracy_at_least_that_of_sdypy_ema():
 
 
 def test_real_normal_shapes_undo_a_complex_factor():
-    from ident.modal import real_normal_shapes
+    from ident.modal.extraction import real_normal_shapes
 
     rng = np.random.default_rng(3)
     psi = rng.standard_normal((6, 3))

@@ -85,7 +85,7 @@ def test_load_rejects_other_files(tmp_path):
 
 
 def test_atomic_write_files_removes_stale_outputs(tmp_path):
-    from ident.atomic import atomic_write_files
+    from ident.foundation.atomic import atomic_write_files
 
     atomic_write_files(tmp_path, {"a.csv": b"1", "t.md": b"old", "run.json": b"{}"})
     atomic_write_files(tmp_path, {"a.csv": b"2", "run.json": b"{}"}, stale=("t.md", "x.md"))

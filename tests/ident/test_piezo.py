@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.beam import build_fe, build_model
-from ident.description import load_description, parse_description
-from ident.piezo import (
+from ident.fe.beam import build_fe, build_model
+from ident.fe.description import load_description, parse_description
+from ident.fe.piezo import (
     electronic_damping,
     electronic_damping_element,
     equivalent_constants,

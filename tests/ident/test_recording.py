@@ -12,9 +12,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
-from ident.frf import FRFData
-from ident.modal import ModalResult
-from ident.recording import (
+from ident.modal.extraction import ModalResult
+from ident.modal.frf import FRFData
+from ident.recording.writer import (
     ChannelInfo,
     Recording,
     RecordingError,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ident.beam import build_fe, build_model
-from ident.description import DescriptionError, load_description, parse_description
-from ident.reduction import ReductionError, SingularStiffnessError, guyan, normal_modes, serep
+from ident.fe.beam import build_fe, build_model
+from ident.fe.description import DescriptionError, load_description, parse_description
+from ident.fe.reduction import ReductionError, SingularStiffnessError, guyan, normal_modes, serep
 
 
 @pytest.fixture(scope="module")

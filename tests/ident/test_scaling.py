@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.beam import build_model
-from ident.calibration import calibrate_modes
-from ident.description import load_description
-from ident.scaling import scale_to_residues
+from ident.fe.beam import build_model
+from ident.fe.calibration import calibrate_modes
+from ident.fe.description import load_description
+from ident.modal.scaling import scale_to_residues
 from ident.virtual_test import TestSystem
 
 
@@ -64,8 +64,8 @@ def test_scaling_needs_actuator_residues(truth):
 
 def test_channel_units_are_converted_before_scaling(truth):
     """The same test recorded in mm/s and m/s^2 gives the same B (was silently 1000x off)."""
-    from ident.identification import _to_si_rates
-    from ident.modal import ModalResult
+    from ident.modal.extraction import ModalResult
+    from ident.update.identification import _to_si_rates
 
     modes = TestSystem.from_model(truth, sensors=False).modes()  # velocities in m/s, refs in V
     units = ["mm/s", "m/s^2"] * (modes.phi.shape[0] // 2) + ["m/s"] * (modes.phi.shape[0] % 2)

@@ -10,9 +10,16 @@ import numpy as np
 import pytest
 import pyuff
 
-from ident.ingest import ingest
-from ident.recording import Recording
-from ident.uff import UFFValues, export_uff, read_uff, scan_uff, snap_increment, write_uff58
+from ident.recording.ingest import ingest
+from ident.recording.uff import (
+    UFFValues,
+    export_uff,
+    read_uff,
+    scan_uff,
+    snap_increment,
+    write_uff58,
+)
+from ident.recording.writer import Recording
 
 FS = 25600.0
 N = 3001  # odd on purpose: not a multiple of the values per line or of a block

@@ -8,11 +8,16 @@ import pytest
 import scipy.linalg
 import scipy.sparse
 
-import ident.update
+import ident.update.equation_error
 from ident import StructuralModel
-from ident.modal import mac
-from ident.reduction import serep
-from ident.update import DefinitenessError, update_matrices, update_model, update_tables
+from ident.fe.reduction import serep
+from ident.modal.extraction import mac
+from ident.update.equation_error import (
+    DefinitenessError,
+    update_matrices,
+    update_model,
+    update_tables,
+)
 
 # Tolerances, each from the precision of its reference:
 # - EIG_COMPLETE, MAC_COMPLETE: the acceptance bounds for complete noise-free data (1e-8); the
@@ -478,5 +483,5 @@ def test_result_is_frozen_and_documented_example_runs():
         res.M[0, 0] = 1.0
     with pytest.raises(AttributeError):
         res.method = "other"
-    failures, tried = doctest.testmod(ident.update, verbose=False)
+    failures, tried = doctest.testmod(ident.update.equation_error, verbose=False)
     assert tried > 0 and failures == 0

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ident.frf import estimate_frf
-from ident.modal import lscf, mac
-from ident.model import StructuralModel
-from ident.recording import Recording
+from ident.fe.model import StructuralModel
+from ident.modal.extraction import lscf, mac
+from ident.modal.frf import estimate_frf
+from ident.recording.writer import Recording
 from ident.virtual_test import TestSystem, simulate_test
 
 

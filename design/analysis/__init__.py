@@ -1,0 +1,2 @@
+"""Analysis of closed loops: damping tables, time responses, innovations tests, tables and plots.
+"""

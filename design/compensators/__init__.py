@@ -1,0 +1,3 @@
+"""Compensators beyond static output feedback: LQG, spillover onto unmodelled modes, actuator
+limits.
+"""
