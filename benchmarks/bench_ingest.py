@@ -179,7 +179,8 @@ def main(argv=None) -> int:
                 try:
                     fn(path)
                 finally:
-                    ident.foundation.atomic.os.fsync, ident.recording.writer._crc32 = real_fsync, real_crc
+                    ident.foundation.atomic.os.fsync = real_fsync
+                    ident.recording.writer._crc32 = real_crc
             return run
 
         mcap = lambda p: _mcap_write(p, data, args.fs)  # noqa: E731

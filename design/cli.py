@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 import ident.cli
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
@@ -220,14 +221,14 @@ def _spillover(args: argparse.Namespace) -> int:
     design = load_design_file(args.design if args.design is not None else default_design_file())
     cases = {c.name: c for c in design.cases}
     if args.case not in cases:
-        raise ValueError(f"--case {args.case!r} is not in {design.source} ({', '.join(cases)})")
+        raise InputError(f"--case {args.case!r} is not in {design.source} ({', '.join(cases)})")
     A, B, C = model.state_space()
     case = resolve_case(cases[args.case], A.shape[0], B.shape[1], C.shape[0],
                         source=design.source)
     res = optimal_output_feedback(A, B, C, case.Q, case.R, case.X0, method=case.method,
                                   penalty=case.penalty, structure=case.structure)
     if not res.converged:
-        raise ValueError(f"case {case.name!r} did not converge: {res.message}")
+        raise InputError(f"case {case.name!r} did not converge: {res.message}")
     lam = np.linalg.eigvals(A)
     lam = lam[lam.imag > 0]
     zeta = -lam.real / np.abs(lam)
@@ -368,34 +369,34 @@ def _validate_channels(
     def check(option: str, names: Sequence[str]) -> None:
         missing = [n for n in names if n not in g.channels]
         if missing:
-            raise ValueError(f"{option}: {', '.join(map(repr, missing))} not in {where} "
+            raise InputError(f"{option}: {', '.join(map(repr, missing))} not in {where} "
                              f"{available}")
         dup = sorted({n for n in names if list(names).count(n) > 1})
         if dup:
-            raise ValueError(f"{option}: {', '.join(map(repr, dup))} given more than once")
+            raise InputError(f"{option}: {', '.join(map(repr, dup))} given more than once")
 
     if args.sensors is None:
         sensors = tuple(model.sensor_labels)
         if any(n not in g.channels for n in sensors):
-            raise ValueError(f"the model's sensors ({', '.join(sensors)}) are not all channels "
+            raise InputError(f"the model's sensors ({', '.join(sensors)}) are not all channels "
                              f"of {where}; pass --sensors with the {model.n_sensors} channels "
                              f"holding them, in the model's order {available}")
     else:
         sensors = args.sensors
         check("--sensors", sensors)
         if len(sensors) != model.n_sensors:
-            raise ValueError(f"--sensors must name {model.n_sensors} channels (the model's "
+            raise InputError(f"--sensors must name {model.n_sensors} channels (the model's "
                              f"sensors {', '.join(model.sensor_labels)}), got {len(sensors)}")
     y_unit = model.units.get("y")
     for n in sensors:
         unit = setup.channel(n).unit
         if y_unit is not None and unit != y_unit:
-            raise ValueError(f"sensor channel {n!r} is in {unit}, the model's sensor outputs "
+            raise InputError(f"sensor channel {n!r} is in {unit}, the model's sensor outputs "
                              f"are in {y_unit} (the samples are not converted)")
     if args.references is None:
         references = tuple(c.name for c in setup.references if c.name in g.channels)
         if not references:
-            raise ValueError(f"{where} has no channel with role 'reference'; pass --references "
+            raise InputError(f"{where} has no channel with role 'reference'; pass --references "
                              f"with the excitation channels {available}")
     else:
         references = args.references
@@ -404,15 +405,15 @@ def _validate_channels(
     labels = [label for label, _ in args.measured]
     dup = sorted({label for label in labels if labels.count(label) > 1})
     if dup:
-        raise ValueError(f"--measured: {', '.join(map(repr, dup))} given more than once")
+        raise InputError(f"--measured: {', '.join(map(repr, dup))} given more than once")
     for label, channel in measured.items():
         if label not in model.recovery_labels:
-            raise ValueError(f"--measured: {label!r} is not a recovery label of the model "
+            raise InputError(f"--measured: {label!r} is not a recovery label of the model "
                              f"({', '.join(model.recovery_labels)})")
         check("--measured", [channel])
         unit = setup.channel(channel).unit
         if unit not in ("m/s", "rad/s"):
-            raise ValueError(f"--measured {label}={channel}: the channel is in {unit}; the "
+            raise InputError(f"--measured {label}={channel}: the channel is in {unit}; the "
                              "model's velocity estimates are in m/s or rad/s (the samples are "
                              "not converted)")
         units[label] = unit
@@ -444,7 +445,7 @@ def _validate(args: argparse.Namespace) -> int:
     if args.noise_std is not None:
         std = np.asarray(args.noise_std, dtype=float)
         if std.size not in (1, model.n_sensors) or not np.all(np.isfinite(std) & (std > 0)):
-            raise ValueError(f"--noise-std must be one positive value or {model.n_sensors} (one "
+            raise InputError(f"--noise-std must be one positive value or {model.n_sensors} (one "
                              f"per sensor), V; got {','.join(f'{v:g}' for v in std)}")
         V = np.diag(np.broadcast_to(std, (model.n_sensors,)) ** 2)
     result, zm = innovations_from_recording(

@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ident.foundation.errors import InputError
+
 __all__ = ["add_commands"]
 
 
@@ -54,7 +56,7 @@ def _cmd_beam(args: argparse.Namespace) -> int:
     from ident.fe.description import load_description
 
     if args.frequencies < 1:
-        raise ValueError(f"--frequencies must be at least 1, got {args.frequencies}")
+        raise InputError(f"--frequencies must be at least 1, got {args.frequencies}")
     description = load_description(args.description)
     fe = build_fe(description)
     model = build_model(description, reduction=args.reduction)
@@ -260,7 +262,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
                 ok = rec.attachment_sha256(a.name) == a.sha256
                 line += " verified" if ok else " MISMATCH"
                 if not ok:
-                    raise ValueError(f"{rec.path}: attachment {a.name} fails its SHA-256 check")
+                    raise InputError(f"{rec.path}: attachment {a.name} fails its SHA-256 check")
             print(line)
     return 0
 
@@ -283,7 +285,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             try:
                 mats.append(np.loadtxt(path, delimiter=",", ndmin=2))
             except (OSError, ValueError) as exc:
-                raise ValueError(f"{path}: not a readable matrix ({exc})") from exc
+                raise InputError(f"{path}: not a readable matrix ({exc})") from exc
         system = TestSystem.from_state_space(*mats, rate_outputs=args.rate_outputs,
                                              source=", ".join(Path(p).name for p in args.abc))
     test = simulate_test(system, excitation=args.excitation, fs=args.fs,
@@ -338,7 +340,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     else:
         res = era(frf, fmin=args.fmin, fmax=args.fmax, max_order=args.max_order, start=1)
     if res.n_modes == 0:
-        raise ValueError(
+        raise InputError(
             f"no stable physical poles found between {res.options['fmin']:g} and "
             f"{res.options['fmax']:g} Hz up to order {args.max_order}; raise --max-order or "
             "change the band"

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.signal
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.modal.extraction import ModalResult, modes_from_state_space
@@ -82,7 +83,7 @@ class TestSystem:
         C = as_float_array(self.C, "C", shape=(len(self.outputs), N))
         lam = np.linalg.eigvals(A)
         if np.any(lam.real >= 0):
-            raise ValueError("A must be asymptotically stable (all eigenvalues with Re < 0)")
+            raise InputError("A must be asymptotically stable (all eigenvalues with Re < 0)")
         for arr in (A, B, C):
             arr.setflags(write=False)
         object.__setattr__(self, "A", A)
@@ -95,7 +96,7 @@ class TestSystem:
         names = [c.name for c in self.inputs + self.outputs]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
-            raise ValueError(f"duplicate channel names {dup}")
+            raise InputError(f"duplicate channel names {dup}")
         eig, vec = np.linalg.eig(A)
         object.__setattr__(self, "_modal", (eig, C @ vec, np.linalg.solve(vec, B)))
 
@@ -145,7 +146,7 @@ class TestSystem:
         outputs = [ChannelInfo(n, output_unit, dof=n) for n in outs]
         if rate_outputs:
             if N % 2:
-                raise ValueError(f"rate_outputs needs a state (q, q') of even size, got {N}")
+                raise InputError(f"rate_outputs needs a state (q, q') of even size, got {N}")
             n = N // 2
             C = np.vstack([C, np.hstack([np.zeros((n, n)), np.eye(n)])])
             outputs += [ChannelInfo(f"q{i + 1}_rate", rate_unit, dof=f"q{i + 1}'")
@@ -188,7 +189,7 @@ class TestSystem:
         rate = {"m": "m/s", "rad": "rad/s", "mm": "mm/s"}.get(z_unit, "m/s")
         for label in force_at:
             if label not in model.recovery_labels:
-                raise ValueError(
+                raise InputError(
                     f"force_at: {label!r} is not a recovery DOF {model.recovery_labels}"
                 )
             t = model.recovery[model.recovery_labels.index(label)]
@@ -202,7 +203,7 @@ class TestSystem:
             rows.append(model.recovery_outputs(quantity="velocity"))
             outputs += [ChannelInfo(f"v_{z}", rate, dof=z) for z in model.recovery_labels]
         if not cols or not rows:
-            raise ValueError("the test needs at least one input and one output")
+            raise InputError("the test needs at least one input and one output")
         return cls(A=A, B=np.hstack(cols), C=np.vstack(rows), inputs=tuple(inputs),
                    outputs=tuple(outputs), source=source)
 
@@ -370,25 +371,25 @@ def simulate_test(
     fs = float(fs)
     N = 2 * round(frame_length * fs / 2)
     if N < 16:
-        raise ValueError(f"frame_length {frame_length} s at fs {fs} Hz gives only {N} samples")
+        raise InputError(f"frame_length {frame_length} s at fs {fs} Hz gives only {N} samples")
     if int(n_averages) < 1:
-        raise ValueError(f"n_averages must be >= 1, got {n_averages}")
+        raise InputError(f"n_averages must be >= 1, got {n_averages}")
     n_avg = int(n_averages)
     lo, hi = band if band is not None else (0.0, 0.4 * fs)
     if not 0 <= lo < hi <= fs / 2:
-        raise ValueError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2}, got {band}")
+        raise InputError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2}, got {band}")
     if not 0 < burst_fraction < 1:
-        raise ValueError(f"burst_fraction must be in (0, 1), got {burst_fraction}")
+        raise InputError(f"burst_fraction must be in (0, 1), got {burst_fraction}")
     nb = round(burst_fraction * N)
     if excitation in ("burst", "chirp") and nb < 2:
-        raise ValueError(f"burst_fraction {burst_fraction} of {N} samples leaves {nb} excited "
+        raise InputError(f"burst_fraction {burst_fraction} of {N} samples leaves {nb} excited "
                          "samples; at least 2 are needed")
     if excitation == "burst":
         if burst_taper is None:
             burst_taper = min(0.01, 0.25 * nb / fs)
         nt = round(burst_taper * fs) if np.isfinite(burst_taper) and burst_taper >= 0 else -1
         if not 0 <= nt <= nb // 2:
-            raise ValueError(f"burst_taper must be in [0, {nb // 2 / fs:g}] s (half the burst "
+            raise InputError(f"burst_taper must be in [0, {nb // 2 / fs:g}] s (half the burst "
                              f"of {nb} samples), got {burst_taper!r}")
         gate = np.zeros(N)  # the generator's on/off envelope
         gate[:nb] = 1.0

@@ -13,6 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from ident.foundation.errors import InputError
 from ident.foundation.statespace import state_space
 from ident.foundation.validation import as_float_array
 
@@ -144,7 +145,7 @@ def damping_table(
         cases[open_loop] = modal_properties(A)
     for name, G in gains.items():
         if str(name) == open_loop or str(name) in cases:
-            raise ValueError(f"gains: case name {name!r} is used twice (or is the open loop's)")
+            raise InputError(f"gains: case name {name!r} is used twice (or is the open loop's)")
         cases[str(name)] = modal_properties(closed_loop_matrix(A, B, C, G))
     parts = {
         name: df[["omega [rad/s]", "zeta [-]"]] for name, df in cases.items()

@@ -62,6 +62,7 @@ import scipy.stats
 
 from design.compensators.lqg import _scale, discrete_noise, run_kalman_filter, zoh
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array, check_positive_definite
 
 __all__ = [
@@ -199,7 +200,7 @@ def format_p_value(p: float) -> str:
 
 def _alpha(alpha: float) -> float:
     if not (isinstance(alpha, float) and 0 < alpha < 1):
-        raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
+        raise InputError(f"alpha must be a number in (0, 1), got {alpha!r}")
     return alpha
 
 
@@ -210,12 +211,12 @@ def _segments(segments, N: int) -> list[tuple[int, int]]:
     for item in segments:
         a, b = (int(v) for v in item)
         if not 0 <= a < b <= N:
-            raise ValueError(f"segments must be ranges [start, stop) within [0, {N}], got {item}")
+            raise InputError(f"segments must be ranges [start, stop) within [0, {N}], got {item}")
         out.append((a, b))
     out.sort()
     for (_, b0), (a1, _) in itertools.pairwise(out):
         if a1 < b0:
-            raise ValueError("segments must not overlap")
+            raise InputError("segments must not overlap")
     return out
 
 
@@ -247,12 +248,12 @@ def whiteness_test(
     e = as_float_array(e, "e", ndim=2)
     N_all, r = e.shape
     if isinstance(lags, bool) or not isinstance(lags, int) or lags < 1:
-        raise ValueError(f"lags must be a positive integer, got {lags!r}")
+        raise InputError(f"lags must be a positive integer, got {lags!r}")
     alpha = _alpha(alpha)
     segs = _segments(segments, N_all)
     N = sum(b - a for a, b in segs)
     if any(b - a <= lags for a, b in segs) or N < 10 * lags:
-        raise ValueError(f"every segment must be longer than lags = {lags}, and all of them "
+        raise InputError(f"every segment must be longer than lags = {lags}, and all of them "
                          f"together at least {10 * lags} samples")
     mean = sum(e[a:b].sum(axis=0) for a, b in segs) / N
     x = [e[a:b] - mean for a, b in segs]
@@ -301,7 +302,7 @@ def noise_covariance_from_snr(y: np.ndarray, snr_db: float) -> np.ndarray:
     """
     y = as_float_array(y, "y", ndim=2)
     if not math.isfinite(snr_db):
-        raise ValueError(f"snr_db must be a finite number, got {snr_db!r}")
+        raise InputError(f"snr_db must be a finite number, got {snr_db!r}")
     rms2 = np.mean(y * y, axis=0)
     return np.diag(rms2 * 10 ** (-float(snr_db) / 10))
 
@@ -344,7 +345,7 @@ def free_decay_segments(
     u = as_float_array(references, "references", ndim=2)
     N = u.shape[0]
     if not (math.isfinite(fs) and fs > 0):
-        raise ValueError(f"fs must be a positive number of Hz, got {fs!r}")
+        raise InputError(f"fs must be a positive number of Hz, got {fs!r}")
     peak = np.max(np.abs(u), axis=0)
     on = np.any(np.abs(u) > threshold * np.where(peak > 0, peak, np.inf), axis=1)
     pad = math.ceil(settle * fs)
@@ -430,7 +431,7 @@ def innovations_test(
     N = y.shape[0]
     V = check_positive_definite(as_float_array(V, "V", shape=(r, r)), "V")
     if (B is None) != (u is None):
-        raise ValueError("give both B and u, or neither")
+        raise InputError("give both B and u, or neither")
     if B is not None:
         Ad, Bd = zoh(A, B, dt)
         u = as_float_array(u, "u", shape=(N, Bd.shape[1]))
@@ -441,11 +442,11 @@ def innovations_test(
     labels = tuple(z_labels) if z_labels is not None else tuple(
         f"z{i + 1}" for i in range(Z.shape[0]))
     if len(labels) != Z.shape[0]:
-        raise ValueError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
+        raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
     segs = _segments(segments, N)
     skip = 2 * n if skip is None else int(skip)
     if skip < 0:
-        raise ValueError(f"skip must be non-negative, got {skip}")
+        raise InputError(f"skip must be non-negative, got {skip}")
     d = _scale(A)
     D2 = np.diag(d * d)
     CD2C = np.max(np.diag(C @ D2 @ C.T))
@@ -467,7 +468,7 @@ def innovations_test(
         try:
             L = np.linalg.cholesky(run.S)  # (len, r, r)
         except np.linalg.LinAlgError as exc:
-            raise ValueError(
+            raise InputError(
                 "the filter's innovation covariance lost positive definiteness: V is too small "
                 "against the signal (see the notes; at most about 80 dB)") from exc
         e[a:b] = np.stack([scipy.linalg.solve_triangular(Lk, v, lower=True)
@@ -476,7 +477,7 @@ def innovations_test(
             used[a + skip:b] = True
             stat_segments.append((a + skip, b))
     if not stat_segments:
-        raise ValueError(f"no segment is longer than skip + lags = {skip + lags} samples")
+        raise InputError(f"no segment is longer than skip + lags = {skip + lags} samples")
     index = np.flatnonzero(used)
     # the statistics run on the used samples, packed; segments renumbered accordingly
     packed, pos = [], 0
@@ -535,7 +536,7 @@ def shift_mode_frequency(A: np.ndarray, mode: int, factor: float) -> np.ndarray:
     order = np.argsort(np.abs(lam), kind="stable")
     pairs = [i for i in order if lam[i].imag > 0]
     if not 1 <= mode <= len(pairs):
-        raise ValueError(f"mode must be in [1, {len(pairs)}], got {mode}")
+        raise InputError(f"mode must be in [1, {len(pairs)}], got {mode}")
     i = pairs[mode - 1]
     j = int(np.argmin(np.abs(lam - np.conj(lam[i]))))
     lam = lam.copy()
@@ -596,15 +597,15 @@ def innovations_from_recording(
     if not isinstance(model, StructuralModel):
         raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")
     if len(sensors) != model.n_sensors:
-        raise ValueError(f"sensors must name {model.n_sensors} channels (the model's sensors "
+        raise InputError(f"sensors must name {model.n_sensors} channels (the model's sensors "
                          f"{model.sensor_labels}), got {len(sensors)}")
     measured = dict(measured or {})
     for label in measured:
         if label not in model.recovery_labels:
-            raise ValueError(f"measured: {label!r} is not a recovery label of the model "
+            raise InputError(f"measured: {label!r} is not a recovery label of the model "
                              f"{model.recovery_labels}")
     if (V is None) == (snr_db is None):
-        raise ValueError("give the sensor noise as V or as snr_db (one of them)")
+        raise InputError("give the sensor noise as V or as snr_db (one of them)")
     with Recording(path) as rec:
         channels = [*sensors, *references, *measured.values()]
         data = rec.read_time(group, channels=channels)
@@ -616,7 +617,7 @@ def innovations_from_recording(
     segs = free_decay_segments(ref, data.fs, threshold=threshold, settle=settle,
                                frame_length=int(frame) if frame else None)
     if not segs:
-        raise ValueError(f"{path}: no free decay found in the reference channels {references}")
+        raise InputError(f"{path}: no free decay found in the reference channels {references}")
     A, _, C = model.state_space()
     Vm = noise_covariance_from_snr(y, snr_db) if V is None else V
     rows = [model.recovery_labels.index(label) for label in measured]

@@ -18,6 +18,7 @@ from matplotlib.lines import Line2D
 
 from design.analysis.simulation import TimeResponse
 from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.errors import InputError
 from ident.foundation.validation import check_choice
 
 if TYPE_CHECKING:
@@ -74,7 +75,7 @@ def plot_response(
     check_choice(quantity, "quantity", _QUANTITIES)
     data = getattr(response, quantity)
     if not 0 <= channel < data.shape[1]:
-        raise ValueError(
+        raise InputError(
             f"channel must be in [0, {data.shape[1]}) for quantity {quantity!r}, got {channel}"
         )
     ax = _axes(ax)
@@ -187,7 +188,7 @@ def plot_nis(table: pd.DataFrame, nis: NISTest, *, ax: Axes | None = None) -> li
     """
     for col in ("segment", "t [s]", "NIS mean [-]", "NIS low [-]", "NIS high [-]"):
         if col not in table.columns:
-            raise ValueError(f"the table has no column {col!r} (from nis_blocks_table)")
+            raise InputError(f"the table has no column {col!r} (from nis_blocks_table)")
     ax = _axes(ax)
     lines = []
     for k, (_, part) in enumerate(table.groupby("segment", sort=True)):
@@ -244,13 +245,13 @@ def plot_virtual_sensing(
     """
     measured = np.asarray(measured, dtype=float)
     if measured.shape != result.z.shape:
-        raise ValueError(f"measured must have shape {result.z.shape}, got {measured.shape}")
+        raise InputError(f"measured must have shape {result.z.shape}, got {measured.shape}")
     if not 0 <= output < result.z.shape[1]:
-        raise ValueError(f"output must be in [0, {result.z.shape[1]}), got {output}")
+        raise InputError(f"output must be in [0, {result.z.shape[1]}), got {output}")
     if not 0 <= segment < len(result.segments):
-        raise ValueError(f"segment must be in [0, {len(result.segments)}), got {segment}")
+        raise InputError(f"segment must be in [0, {len(result.segments)}), got {segment}")
     if duration is not None and not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
     ax = _axes(ax)
     a, b = result.segments[segment]
     if duration is not None:

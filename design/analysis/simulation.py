@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.statespace import state_space
 from ident.foundation.validation import as_float_array
 
@@ -85,7 +86,7 @@ def pluck_state(
     """
     if tip_label not in model.recovery_labels:
         rows = ", ".join(model.recovery_labels)
-        raise ValueError(f"the model has no recovery row {tip_label!r} (it has {rows})")
+        raise InputError(f"the model has no recovery row {tip_label!r} (it has {rows})")
     t = np.asarray(model.recovery[model.recovery_labels.index(tip_label)])
     q = np.linalg.solve(model.K, t)  # static deflection under a unit tip force
     q *= deflection / float(t @ q)
@@ -97,7 +98,7 @@ def default_time_step(A: np.ndarray, *, samples_per_period: int = 20) -> float:
     lam = np.linalg.eigvals(as_float_array(A, "A", ndim=2))
     fastest = float(np.max(np.abs(lam)))
     if fastest == 0:
-        raise ValueError("A has only zero eigenvalues: give dt explicitly")
+        raise InputError("A has only zero eigenvalues: give dt explicitly")
     return 2 * math.pi / (samples_per_period * fastest)
 
 
@@ -106,7 +107,7 @@ def settling_time(A: np.ndarray, *, fraction: float = 0.01) -> float:
     lam = np.linalg.eigvals(as_float_array(A, "A", ndim=2))
     slowest = float(np.max(lam.real))
     if slowest >= 0:
-        raise ValueError("A is not stable: it has no settling time")
+        raise InputError("A is not stable: it has no settling time")
     return math.log(1 / fraction) / -slowest
 
 
@@ -155,14 +156,14 @@ def initial_response(
         f"z{i + 1}" for i in range(Z.shape[0])
     )
     if len(labels) != Z.shape[0]:
-        raise ValueError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
+        raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
     if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
     Ac = A - B @ G @ C
     if dt is None:
         dt = default_time_step(Ac)
     if not (math.isfinite(dt) and 0 < dt <= duration):
-        raise ValueError(f"dt must be in (0, duration], got {dt!r}")
+        raise InputError(f"dt must be in (0, duration], got {dt!r}")
     steps = round(duration / dt)
     Phi = scipy.linalg.expm(Ac * dt)
     x = np.empty((steps + 1, n))

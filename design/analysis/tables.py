@@ -15,6 +15,7 @@ import pandas as pd
 import scipy.stats
 
 from ident.foundation.atomic import atomic_write_text
+from ident.foundation.errors import InputError
 
 if TYPE_CHECKING:
     from design.analysis.innovations import InnovationsResult
@@ -196,7 +197,7 @@ def nis_blocks_table(result: InnovationsResult, *, block: int = 200) -> pd.DataF
         ``NIS low [-]``, ``NIS high [-]``.
     """
     if isinstance(block, bool) or not isinstance(block, int) or block < 1:
-        raise ValueError(f"block must be a positive integer, got {block!r}")
+        raise InputError(f"block must be a positive integer, got {block!r}")
     r, alpha = result.nis_test.dof, result.whiteness.alpha
     rows = []
     for k, (start, stop) in enumerate(result.segments):

@@ -32,6 +32,7 @@ import pandas as pd
 
 from design.analysis.simulation import TimeResponse, initial_response
 from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_feedback
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array
 
 __all__ = [
@@ -91,7 +92,7 @@ class ActuatorLimitCheck:
 def _positive(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
             math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
+        raise InputError(f"{name} must be a positive number, got {value!r}")
     return float(value)
 
 
@@ -138,7 +139,7 @@ def actuator_limits(
         limit_peak = _positive(limit_peak, "limit_peak")
     names = tuple(labels) if labels is not None else tuple(f"a{i + 1}" for i in range(m))
     if len(names) != m:
-        raise ValueError(f"labels must have {m} entries, got {len(names)}")
+        raise InputError(f"labels must have {m} entries, got {len(names)}")
     peak = np.max(np.abs(u), axis=0)
     if rms_window is None:
         rms = np.sqrt(np.mean(u * u, axis=0))
@@ -147,7 +148,7 @@ def actuator_limits(
         dt = float(response.t[1] - response.t[0]) if response.t.size > 1 else math.inf
         n = max(1, round(rms_window / dt))
         if n > u.shape[0]:
-            raise ValueError(
+            raise InputError(
                 f"rms_window {rms_window} s is longer than the record "
                 f"({response.t[-1] - response.t[0]} s)"
             )
@@ -297,7 +298,7 @@ def scale_R_for_limits(
         low = s
         s *= 2.0
         if s > max_scale:
-            raise ValueError(
+            raise InputError(
                 f"no R scaling up to {max_scale:g} keeps the actuator voltages within the limits "
                 f"(worst ratio {best[2].worst:.3g} at {low:g})"
             )

@@ -69,6 +69,7 @@ import scipy.linalg
 from filterpy.kalman import KalmanFilter
 
 from design.analysis.simulation import TimeResponse, default_time_step
+from ident.foundation.errors import InputError
 from ident.foundation.validation import (
     ShapeError,
     as_float_array,
@@ -121,7 +122,7 @@ def _plant(A, B, C):
 
 def _positive_dt(dt: float, name: str = "dt") -> float:
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"{name} must be a positive number of seconds, got {dt!r}")
+        raise InputError(f"{name} must be a positive number of seconds, got {dt!r}")
     return float(dt)
 
 
@@ -382,7 +383,7 @@ def _care(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, float]:
     try:
         Pb = scipy.linalg.solve_continuous_are(Ab, Bb, Qb, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"the Riccati equation has no stabilizing solution: {exc}") from exc
+        raise InputError(f"the Riccati equation has no stabilizing solution: {exc}") from exc
     Pb = 0.5 * (Pb + Pb.T)
     Kb = np.linalg.solve(R, Bb.T @ Pb)
     terms = (Ab.T @ Pb, Pb @ Ab, Pb @ Bb @ Kb, Qb)
@@ -462,7 +463,7 @@ def continuous_riccati(
                                floor_weights=np.zeros(n_modes), zeta=zeta)
     target = as_float_array(zeta_min, "zeta_min", shape=(n_modes,))
     if np.any(target[~np.isnan(target)] >= 1):
-        raise ValueError("zeta_min must be below 1 (an overdamped mode has zeta = 1)")
+        raise InputError("zeta_min must be below 1 (an overdamped mode has zeta = 1)")
     Qk = _modal_weights(A, Q)
     beta = np.zeros(n_modes)
     for _ in range(max_doublings + 1):
@@ -477,7 +478,7 @@ def continuous_riccati(
                                    zeta=zeta)
         beta[short] = np.where(beta[short] > 0, 2 * beta[short], 1e-6)
     modes = ", ".join(str(i + 1) for i in np.flatnonzero(short))
-    raise ValueError(
+    raise InputError(
         f"zeta_min not reached for mode(s) {modes} after {max_doublings} doublings of the "
         "floor weights"
     )
@@ -834,7 +835,7 @@ def _dare(A, B, Q, R, N=None):
     try:
         Pb = scipy.linalg.solve_discrete_are(Ab, Bb, Qb, R, s=Nb)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"the discrete Riccati equation has no stabilizing solution: {exc}") \
+        raise InputError(f"the discrete Riccati equation has no stabilizing solution: {exc}") \
             from exc
     Pb = 0.5 * (Pb + Pb.T)
     Nb0 = np.zeros_like(Bb) if Nb is None else Nb
@@ -996,7 +997,7 @@ def run_kalman_filter(
     y = as_float_array(y, "y", shape=(None, r))
     N = y.shape[0]
     if (Bd is None) != (u is None):
-        raise ValueError("give both Bd and u, or neither")
+        raise InputError("give both Bd and u, or neither")
     if u is not None:
         Bd = as_float_array(Bd, "Bd", shape=(n, None))
         u = as_float_array(u, "u", shape=(N, Bd.shape[1]))
@@ -1084,18 +1085,18 @@ def compensator_response(
     labels = tuple(z_labels) if z_labels is not None else tuple(
         f"z{i + 1}" for i in range(Z.shape[0]))
     if len(labels) != Z.shape[0]:
-        raise ValueError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
+        raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
     if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
     if loop.dt is not None:
         if dt is not None and not math.isclose(dt, loop.dt, rel_tol=1e-12):
-            raise ValueError(f"a discrete compensator is sampled at its dt = {loop.dt}, got {dt}")
+            raise InputError(f"a discrete compensator is sampled at its dt = {loop.dt}, got {dt}")
         step, Phi = loop.dt, loop.A
     else:
         step = default_time_step(loop.A) if dt is None else _positive_dt(dt)
         Phi = scipy.linalg.expm(loop.A * step)
     if step > duration:
-        raise ValueError(f"dt must be in (0, duration], got {step!r}")
+        raise InputError(f"dt must be in (0, duration], got {step!r}")
     steps = round(duration / step)
     X = np.empty((steps + 1, loop.A.shape[0]))
     X[0] = np.concatenate([x0, np.zeros(loop.A.shape[0] - n)])

@@ -51,6 +51,7 @@ from design.compensators.lqg import ClosedLoop, Compensator, _as_compensator, cl
 from ident.fe.beam import build_fe, build_model
 from ident.fe.description import BeamDescription, parse_description
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 
 __all__ = [
     "ROLES",
@@ -90,13 +91,13 @@ def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
         exactly that many (the message names the nearest counts).
     """
     if isinstance(n_elements, bool) or not isinstance(n_elements, int) or n_elements < 1:
-        raise ValueError(f"n_elements must be a positive integer, got {n_elements!r}")
+        raise InputError(f"n_elements must be a positive integer, got {n_elements!r}")
     raw = description.to_dict()
     raw.pop("mesh", None)
     base = build_fe(parse_description(raw, source=description.source))
     intervals = np.diff(base.x)
     if n_elements < intervals.size:
-        raise ValueError(
+        raise InputError(
             f"n_elements must be at least {intervals.size} (the intervals between the ends, "
             f"segment joints and patch edges), got {n_elements}"
         )
@@ -116,7 +117,7 @@ def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
             break
     below = max((c for c in found if c < n_elements), default=None)
     above = min((c for c in found if c > n_elements), default=None)
-    raise ValueError(
+    raise InputError(
         f"no element length gives exactly {n_elements} elements on this beam "
         f"(nearest: {below} and {above})"
     )
@@ -148,7 +149,7 @@ def with_modal_damping(
         raw["mesh"] = {"max_element_length": mesh_for_elements(description, n_elements)}
     if residual_zeta is not None:
         if not (math.isfinite(residual_zeta) and 0 <= residual_zeta < 1):
-            raise ValueError(f"residual_zeta must be in [0, 1), got {residual_zeta!r}")
+            raise InputError(f"residual_zeta must be in [0, 1), got {residual_zeta!r}")
         n_dof = build_fe(parse_description(raw, source=description.source)).n_dof
         zeta = zeta + [float(residual_zeta)] * max(0, n_dof - len(zeta))
     raw["damping"] = {"model": "modal", "ratios": zeta}
@@ -209,7 +210,7 @@ def modal_state_space(model: StructuralModel) -> tuple[np.ndarray, ...]:
         raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")
     w2, Phi = scipy.linalg.eigh(model.K, model.M)
     if w2[0] <= 0:
-        raise ValueError("the model has rigid-body modes (K is singular); add a support")
+        raise InputError("the model has rigid-body modes (K is singular); add a support")
     omega = np.sqrt(w2)
     n = omega.size
     Cm = Phi.T @ model.C @ Phi
@@ -275,7 +276,7 @@ class SpilloverResult:
 def _label_map(design: Sequence[str], full: Sequence[str], kind: str) -> tuple[int, ...]:
     missing = [s for s in design if s not in full]
     if missing:
-        raise ValueError(
+        raise InputError(
             f"the full model has no {kind} {missing} of the design model (it has {list(full)})"
         )
     return tuple(list(full).index(s) for s in design)
@@ -375,7 +376,7 @@ def spillover(
         n_designed = design_model.n_dof
     if isinstance(n_designed, bool) or not isinstance(n_designed, int) or not (
             0 <= n_designed <= n_plant_modes):
-        raise ValueError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
+        raise InputError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
                          f"{n_designed!r}")
     role = _roles(match, A, full_comp, n_designed)
     role_arr = np.array(role)

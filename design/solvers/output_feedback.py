@@ -79,6 +79,7 @@ import scipy.optimize
 from scipy.linalg import lapack
 
 from design.solvers.lyapunov import SchurLyapunov
+from ident.foundation.errors import InputError
 from ident.foundation.validation import (
     ShapeError,
     as_float_array,
@@ -100,7 +101,7 @@ METHODS = ("newton", "moerder-calise")
 Method = Literal["newton", "moerder-calise"]
 
 
-class NoStabilizingGainError(ValueError):
+class NoStabilizingGainError(InputError):
     """No output-feedback gain (of the requested structure) stabilizing ``A - BGC`` was found."""
 
 
@@ -169,7 +170,7 @@ def off_diagonal_penalty(nu: float, shape: tuple[int, int]) -> np.ndarray:
     ``gamma(G) = 1/2 sum W_ij G_ij^2 = nu (g12^2 + g21^2) / 2`` for a 2 x 2 gain.
     """
     if not np.isfinite(nu) or nu < 0:
-        raise ValueError(f"nu must be a finite non-negative number, got {nu!r}")
+        raise InputError(f"nu must be a finite non-negative number, got {nu!r}")
     W = np.full(shape, float(nu))
     np.fill_diagonal(W, 0.0)
     return W
@@ -377,14 +378,14 @@ def _validate(A, B, C, Q, R, X0, penalty, structure, G0):
     R = check_positive_definite(as_float_array(R, "R", shape=(m, m)), "R")
     X0 = check_positive_definite(as_float_array(X0, "X0", shape=(n, n)), "X0")
     if np.linalg.matrix_rank(C) < r:
-        raise ValueError(f"C must have full row rank {r} (independent outputs), it has rank "
+        raise InputError(f"C must have full row rank {r} (independent outputs), it has rank "
                          f"{np.linalg.matrix_rank(C)}")
     if penalty is None:
         W = np.zeros((m, r))
     else:
         W = as_float_array(penalty, "penalty", shape=(m, r))
         if np.any(W < 0):
-            raise ValueError("penalty weights must be non-negative")
+            raise InputError("penalty weights must be non-negative")
     if structure is None:
         free = np.ones((m, r), dtype=bool)
     else:
@@ -392,14 +393,14 @@ def _validate(A, B, C, Q, R, X0, penalty, structure, G0):
         if mask.shape != (m, r):
             raise ShapeError(f"structure must have shape ({m}, {r}), got {mask.shape}")
         if mask.dtype != bool and not np.all(np.isin(mask, (0, 1))):
-            raise ValueError("structure must be a boolean mask (True/1 = free entry)")
+            raise InputError("structure must be a boolean mask (True/1 = free entry)")
         free = mask.astype(bool)
         if not free.any():
-            raise ValueError("structure must leave at least one gain entry free")
+            raise InputError("structure must leave at least one gain entry free")
     if G0 is not None:
         G0 = as_float_array(G0, "G0", shape=(m, r))
         if np.any(G0[~free] != 0):
-            raise ValueError("G0 must be zero at the entries the structure holds at zero")
+            raise InputError("G0 must be zero at the entries the structure holds at zero")
     return A, B, C, Q, R, X0, W, free, G0
 
 
@@ -515,18 +516,18 @@ def optimal_output_feedback(
     """
     check_choice(method, "method", METHODS)
     if not (np.isfinite(rtol) and rtol > 0):
-        raise ValueError(f"rtol must be a positive number, got {rtol!r}")
+        raise InputError(f"rtol must be a positive number, got {rtol!r}")
     A, B, C, Q, R, X0, W, free, G0 = _validate(A, B, C, Q, R, X0, penalty, structure, G0)
     problem = _Problem(*_balance(A, B, C, Q, X0), R, W, free)
     if G0 is None:
         G0 = _initial_gain(problem)
     start = problem.point(G0)
     if start.schur is None:
-        raise ValueError("G0 must stabilize A - B G0 C; it does not")
+        raise InputError("G0 must stabilize A - B G0 C; it does not")
     if maxiter is None:
         maxiter = 200 if method == "newton" else 20000
     if isinstance(maxiter, bool) or not isinstance(maxiter, int) or maxiter < 1:
-        raise ValueError(f"maxiter must be a positive integer, got {maxiter!r}")
+        raise InputError(f"maxiter must be a positive integer, got {maxiter!r}")
     run = _newton if method == "newton" else _moerder_calise
     point, iterations, history, converged, message = run(problem, start, rtol, maxiter)
     problem.complete(point)

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from design.solvers.output_feedback import METHODS, off_diagonal_penalty
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256
 
 __all__ = [
@@ -53,7 +54,7 @@ _CASE = {"name", "Q", "R", "X0", "penalty", "structure", "method"}
 _DEFAULTS = _CASE - {"name", "Q"}
 
 
-class DesignFileError(ValueError):
+class DesignFileError(InputError):
     """A design file is malformed; the message names the file and the key."""
 
 

@@ -16,6 +16,7 @@ from types import MappingProxyType
 import numpy as np
 import pandas as pd
 
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256
 
 __all__ = ["PaperExample", "default_data_dir", "load_paper_example", "printed_unit"]
@@ -91,22 +92,22 @@ def load_paper_example(data_dir: str | os.PathLike[str] | None = None) -> PaperE
     folder = Path(data_dir) if data_dir is not None else default_data_dir()
     missing = [f for f in _FILES if not (folder / f).is_file()]
     if missing:
-        raise ValueError(f"paper data folder {folder} lacks {', '.join(missing)}")
+        raise InputError(f"paper data folder {folder} lacks {', '.join(missing)}")
 
     def matrix(name: str, shape: tuple[int, int]) -> np.ndarray:
         try:
             arr = np.loadtxt(folder / name, delimiter=",", ndmin=2)
         except ValueError as exc:
-            raise ValueError(f"{folder / name}: not a numeric CSV matrix ({exc})") from exc
+            raise InputError(f"{folder / name}: not a numeric CSV matrix ({exc})") from exc
         if arr.shape != shape:
-            raise ValueError(f"{folder / name}: expected shape {shape}, found {arr.shape}")
+            raise InputError(f"{folder / name}: expected shape {shape}, found {arr.shape}")
         return arr
 
     def table(name: str, **kwargs) -> pd.DataFrame:
         try:
             return pd.read_csv(folder / name, comment="#", **kwargs)
         except (ValueError, pd.errors.ParserError) as exc:
-            raise ValueError(f"{folder / name}: unreadable CSV ({exc})") from exc
+            raise InputError(f"{folder / name}: unreadable CSV ({exc})") from exc
 
     A = matrix("table2_A.csv", (10, 10))
     B = matrix("table2_B.csv", (10, 2))
@@ -117,7 +118,7 @@ def load_paper_example(data_dir: str | os.PathLike[str] | None = None) -> PaperE
         table4 = _gains(table("table4_gains.csv"))
         table5 = _gains(table("table5_gains.csv"))
     except (KeyError, AttributeError) as exc:
-        raise ValueError(f"{folder}: Table 3-5 files lack column {exc}") from exc
+        raise InputError(f"{folder}: Table 3-5 files lack column {exc}") from exc
     with open(folder / "table1_piezo.toml", "rb") as fh:
         piezo = tomllib.load(fh)["G-1195"]
     for arr in (A, B, C, *Q.values(), *table4.values(), *table5.values()):

@@ -42,6 +42,7 @@ from design.solvers.output_feedback import (
 from design.studies.paper import PaperExample, load_paper_example
 from ident.fe.model import StructuralModel
 from ident.foundation.atomic import atomic_write_files
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 
 __all__ = [
@@ -126,7 +127,7 @@ def reproduce_paper(
     designs = {case: optimal_output_feedback(A, B, C, ex.Q[case], R, X0) for case in "abc"}
     for case, res in designs.items():
         if not res.converged:
-            raise ValueError(f"the Q({case}) design did not converge: {res.message}")
+            raise InputError(f"the Q({case}) design did not converge: {res.message}")
     penalized = optimal_output_feedback(
         A, B, C, ex.Q["a"], R, X0, penalty=off_diagonal_penalty(nu, (2, 2))
     )

@@ -25,6 +25,7 @@ from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_
 from design.studies.cases import DesignFile, ResolvedCase, resolve_case
 from ident.fe.model import StructuralModel
 from ident.foundation.atomic import atomic_write_files
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 
 __all__ = ["DesignStudy", "design_study", "gain_table", "write_study"]
@@ -89,7 +90,7 @@ def design_study(
             structure=case.structure,
         )
         if not res.converged:
-            raise ValueError(f"case {case.name!r} did not converge: {res.message}")
+            raise InputError(f"case {case.name!r} did not converge: {res.message}")
         results[case.name] = res
     damping = damping_table(A, B, C, {name: res.G for name, res in results.items()})
     x0 = pluck_state(model, tip_label=tip_label, deflection=design.tip_deflection)

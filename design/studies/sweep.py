@@ -74,6 +74,7 @@ from design.solvers.output_feedback import (
 from ident.fe.beam import REDUCTIONS, build_fe, build_model
 from ident.fe.description import BeamDescription, DescriptionError, parse_description
 from ident.foundation.atomic import atomic_write_bytes, atomic_write_text
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
 
@@ -103,14 +104,14 @@ PATCH_KEYS = {"position": "m", "length": "m", "width": "m", "thickness": "m",
 STATUSES = ("ok", "unstable", "invalid", "failed")
 
 
-class SweepFolderError(ValueError):
+class SweepFolderError(InputError):
     """The output folder holds another sweep, or files this program did not write."""
 
 
 def _floats(values, name: str) -> tuple[float, ...]:
     arr = as_float_array(values, name, ndim=1)
     if arr.size == 0:
-        raise ValueError(f"{name} must have at least one value")
+        raise InputError(f"{name} must have at least one value")
     return tuple(float(v) for v in arr)
 
 
@@ -198,7 +199,7 @@ def _design_row(A, B, C, Q, R, X0, *, penalty, structure, method, n_modes) -> di
 
 def _n_modes(value: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"n_modes must be a positive integer, got {value!r}")
+        raise InputError(f"n_modes must be a positive integer, got {value!r}")
     return value
 
 
@@ -259,17 +260,17 @@ class PlacementSweep(Sweep):
 
     def __post_init__(self) -> None:
         if not self.grid:
-            raise ValueError("grid must vary at least one patch key")
+            raise InputError("grid must vary at least one patch key")
         names = {p.get("name") for p in self.description.get("patches", [])}
         targets = []
         for name, values in self.grid:
             key = name.rsplit(" [", 1)[0]
             patch, _, attr = key.rpartition(".")
             if patch not in names:
-                raise ValueError(f"grid: {key!r}: no patch {patch!r} in the description "
+                raise InputError(f"grid: {key!r}: no patch {patch!r} in the description "
                                  f"(patches {sorted(n for n in names if n)})")
             if attr not in PATCH_KEYS or name != f"{key} [{PATCH_KEYS[attr]}]":
-                raise ValueError(f"grid: {name!r}: must be '<patch>.<key> [unit]' with key one "
+                raise InputError(f"grid: {name!r}: must be '<patch>.<key> [unit]' with key one "
                                  f"of {sorted(PATCH_KEYS)}")
             _floats(values, f"grid[{key!r}]")
             targets.append((patch, attr))
@@ -278,12 +279,12 @@ class PlacementSweep(Sweep):
         check_choice(self.method, "method", METHODS)
         _structure(self.structure, 1, 1)
         if not (math.isfinite(self.control_weight) and self.control_weight > 0):
-            raise ValueError(f"control_weight must be positive, got {self.control_weight!r}")
+            raise InputError(f"control_weight must be positive, got {self.control_weight!r}")
         if not (math.isfinite(self.nu) and self.nu >= 0):
-            raise ValueError(f"nu must be non-negative, got {self.nu!r}")
+            raise InputError(f"nu must be non-negative, got {self.nu!r}")
         if self.max_element_length is not None and not (
                 math.isfinite(self.max_element_length) and self.max_element_length > 0):
-            raise ValueError(
+            raise InputError(
                 f"max_element_length must be positive, got {self.max_element_length!r}")
         _n_modes(self.n_modes)
 
@@ -327,7 +328,7 @@ class PlacementSweep(Sweep):
             attr = str(key).rpartition(".")[2]
             unit = PATCH_KEYS.get(attr)
             if unit is None:
-                raise ValueError(f"grid: {key!r}: key must be one of {sorted(PATCH_KEYS)}")
+                raise InputError(f"grid: {key!r}: key must be one of {sorted(PATCH_KEYS)}")
             items.append((f"{key} [{unit}]", _floats(values, f"grid[{key!r}]")))
         return cls(
             description=description.to_dict(), grid=tuple(items), source=description.source,
@@ -453,7 +454,7 @@ class WeightSweep(Sweep):
         for name in ("q_scale", "r_scale", "nu"):
             values = _floats(getattr(self, name), name)
             if any(v < 0 or (v == 0 and name != "nu") for v in values):
-                raise ValueError(f"{name} must be positive (nu: non-negative), got {values}")
+                raise InputError(f"{name} must be positive (nu: non-negative), got {values}")
             object.__setattr__(self, name, values)
         check_choice(self.method, "method", METHODS)
         _structure(self.structure, 1, 1)
@@ -538,18 +539,18 @@ class RobustnessSweep(Sweep):
         as_float_array(self.G, "G", shape=(self.B.shape[1], self.C.shape[0]))
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, int) or \
                 self.n_samples < 1:
-            raise ValueError(f"n_samples must be a positive integer, got {self.n_samples!r}")
+            raise InputError(f"n_samples must be a positive integer, got {self.n_samples!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+            raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         k = self._n_plant_modes()
         for name in ("frequency_std", "damping_std"):
             values = _floats(np.atleast_1d(getattr(self, name)), name)
             if len(values) not in (1, k) or any(v < 0 for v in values):
-                raise ValueError(f"{name} must be one non-negative value or {k} (one per mode), "
+                raise InputError(f"{name} must be one non-negative value or {k} (one per mode), "
                                  f"got {values}")
             object.__setattr__(self, name, values)
         if not (math.isfinite(self.gain_std) and self.gain_std >= 0):
-            raise ValueError(f"gain_std must be non-negative, got {self.gain_std!r}")
+            raise InputError(f"gain_std must be non-negative, got {self.gain_std!r}")
         _n_modes(self.n_modes)
 
     def _n_plant_modes(self) -> int:
@@ -637,12 +638,12 @@ def robustness_summary(table: pd.DataFrame, *, confidence: float = 0.95) -> Robu
     sensible width when no sample is unstable (Wilson 1927).
     """
     if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+        raise InputError(f"confidence must be in (0, 1), got {confidence!r}")
     if "status" not in table or "min zeta [-]" not in table:
-        raise ValueError("table must be the result table of a robustness sweep")
+        raise InputError("table must be the result table of a robustness sweep")
     n = len(table)
     if n == 0:
-        raise ValueError("the table has no rows")
+        raise InputError("the table has no rows")
     bad = int((table["status"] == "unstable").sum())
     p = bad / n
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
@@ -836,10 +837,10 @@ def run_sweep(
         raise TypeError(f"sweep must be a Sweep (PlacementSweep, WeightSweep, RobustnessSweep), "
                         f"got {type(sweep).__name__}")
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
-        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if max_points is not None and (isinstance(max_points, bool) or not isinstance(
             max_points, int) or max_points < 0):
-        raise ValueError(f"max_points must be a non-negative integer, got {max_points!r}")
+        raise InputError(f"max_points must be a non-negative integer, got {max_points!r}")
     folder = Path(folder)
     points = sweep.points()
     _check_folder(folder, _manifest(sweep, len(points)))
@@ -888,7 +889,7 @@ def _run_local(sweep, chunks, workers, store) -> str:
 
     k = (os.cpu_count() or 1) if workers is None else int(workers)
     if k < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        raise InputError(f"workers must be a positive integer, got {workers!r}")
     for start in range(0, len(chunks), k):
         window = chunks[start:start + k]
         tasks = [dask.delayed(_evaluate_chunk, pure=False)(sweep, c) for c in window]

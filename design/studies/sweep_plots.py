@@ -17,6 +17,7 @@ from matplotlib.lines import Line2D
 from design.analysis.simulation import TimeResponse
 from design.compensators.limits import ActuatorLimitCheck
 from design.compensators.spillover import SpilloverResult
+from ident.foundation.errors import InputError
 
 __all__ = [
     "plot_actuator_voltage",
@@ -66,7 +67,7 @@ def plot_sweep(
     """
     for col in (x, y, by):
         if col is not None and col not in table.columns:
-            raise ValueError(f"the table has no column {col!r}")
+            raise InputError(f"the table has no column {col!r}")
     ax = _axes(ax)
     ok = table[table["status"] == "ok"] if "status" in table else table
     groups = [(None, ok)] if by is None else list(ok.groupby(by))
@@ -149,7 +150,7 @@ def plot_actuator_voltage(
         The voltage, then the limit lines drawn (rms limit, and peak limit when given).
     """
     if not 0 <= channel < response.u.shape[1]:
-        raise ValueError(f"channel must be in [0, {response.u.shape[1]}), got {channel}")
+        raise InputError(f"channel must be in [0, {response.u.shape[1]}), got {channel}")
     ax = _axes(ax)
     t = response.t * 1e3
     (u_line,) = ax.plot(t, response.u[:, channel], lw=0.8, label=check.labels[channel])

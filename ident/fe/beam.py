@@ -43,6 +43,7 @@ from ident.fe.piezo import (
     sensor_location_matrix,
 )
 from ident.fe.reduction import NormalModes, ReductionError, guyan, normal_modes, serep
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
 
@@ -614,7 +615,7 @@ def build_model(
     """
     check_choice(reduction, "reduction", REDUCTIONS)
     if n_modes is not None and reduction != "serep":
-        raise ValueError("n_modes applies to reduction='serep' only")
+        raise InputError("n_modes applies to reduction='serep' only")
     fe = build_fe(description)
     M, K = fe.assemble()
     C = np.zeros_like(M)

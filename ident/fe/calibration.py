@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array
 
 __all__ = ["calibrate_modes"]
@@ -65,19 +66,19 @@ def calibrate_modes(
     n = model.n_dof
     k = omega.size
     if not 1 <= k <= n:
-        raise ValueError(f"omega must have between 1 and {n} entries, got {k}")
+        raise InputError(f"omega must have between 1 and {n} entries, got {k}")
     if np.any(omega <= 0) or np.any(np.diff(omega) <= 0):
-        raise ValueError("omega must be positive and increasing")
+        raise InputError("omega must be positive and increasing")
     if np.any(zeta < 0) or np.any(zeta >= 1):
-        raise ValueError("zeta must be in [0, 1)")
+        raise InputError("zeta must be in [0, 1)")
     if not 0 <= zeta_rest < 1:
-        raise ValueError(f"zeta_rest must be in [0, 1), got {zeta_rest!r}")
+        raise InputError(f"zeta_rest must be in [0, 1), got {zeta_rest!r}")
     w2, Phi = scipy.linalg.eigh(model.K, model.M)  # Phi^T M Phi = I
     if np.any(w2 <= 0):
-        raise ValueError("the model must have a positive definite stiffness (no rigid-body modes)")
+        raise InputError("the model must have a positive definite stiffness (no rigid-body modes)")
     w_all = np.sqrt(w2)
     if k < n and omega[-1] >= w_all[k]:
-        raise ValueError(
+        raise InputError(
             f"omega[-1] = {omega[-1]:.6g} rad/s must stay below the first kept mode, "
             f"{w_all[k]:.6g} rad/s"
         )

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array
 
 __all__ = ["ConditionedSystem", "conditioned_system"]
@@ -100,7 +101,7 @@ def conditioned_system(
     Q = as_float_array(Q, "Q", shape=(k,))
     gain = as_float_array(gain, "gain", shape=(k,))
     if np.any(omega_f <= 0) or np.any(Q <= 0):
-        raise ValueError("omega_f and Q must be positive")
+        raise InputError("omega_f and Q must be positive")
     r, m, n = model.n_sensors, model.n_actuators, model.n_dof
     sensors = _routing(sensors, "sensors", k, r)
     actuators = _routing(actuators, "actuators", k, m)
@@ -139,7 +140,7 @@ def conditioned_system(
 def _routing(value, name: str, k: int, size: int) -> np.ndarray:
     if value is None:
         if k > size:
-            raise ValueError(
+            raise InputError(
                 f"{k} filters need {name} given explicitly: the model has only {size}"
             )
         return np.arange(k)
@@ -147,5 +148,5 @@ def _routing(value, name: str, k: int, size: int) -> np.ndarray:
     if idx.shape != (k,) or not np.issubdtype(idx.dtype, np.integer):
         raise ShapeError(f"{name} must be {k} integer indices, got {value!r}")
     if np.any(idx < 0) or np.any(idx >= size):
-        raise ValueError(f"{name} must be indices in 0..{size - 1}, got {idx.tolist()}")
+        raise InputError(f"{name} must be indices in 0..{size - 1}, got {idx.tolist()}")
     return idx

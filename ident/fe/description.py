@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from ident.fe.model import freeze_mapping, thaw_mapping
+from ident.foundation.errors import InputError
 
 __all__ = [
     "BOUNDARY_TYPES",
@@ -68,7 +69,7 @@ POSITION_RTOL = 1e-9
 _PIEZO_KEYS = ("modulus", "d31", "permittivity", "g31", "density")
 
 
-class DescriptionError(ValueError):
+class DescriptionError(InputError):
     """A beam description is invalid; the message names the file and the TOML key path."""
 
 

@@ -32,6 +32,7 @@ import numpy as np
 import scipy.linalg
 
 from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array, check_choice, check_labels, check_symmetric
 
 __all__ = [
@@ -53,14 +54,14 @@ def _cho_factor(M: np.ndarray):
     try:
         return scipy.linalg.cho_factor(M)
     except np.linalg.LinAlgError as exc:
-        raise ValueError("M must be positive definite to form the state-space model") from exc
+        raise InputError("M must be positive definite to form the state-space model") from exc
 
 
 def _cho_solve(factor, rhs: np.ndarray) -> np.ndarray:
     return scipy.linalg.cho_solve(factor, rhs)
 
 
-class ModelFileError(ValueError):
+class ModelFileError(InputError):
     """A model file cannot be read: not a model file, wrong version, or inconsistent content."""
 
 
@@ -158,7 +159,7 @@ class StructuralModel:
         try:
             json.dumps(thaw_mapping(self.provenance))
         except TypeError as exc:
-            raise ValueError(f"provenance must be JSON-serializable: {exc}") from exc
+            raise InputError(f"provenance must be JSON-serializable: {exc}") from exc
         object.__setattr__(self, "provenance", freeze_mapping(dict(self.provenance)))
 
     # ------------------------------------------------------------------ sizes

@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ident.fe.description import PiezoMaterial
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array
 
 __all__ = [
@@ -126,7 +127,7 @@ def equivalent_constants(material: PiezoMaterial) -> EquivalentConstants:
     e31 = material.d31 * Y
     eps_S = material.permittivity - material.d31 * e31
     if eps_S <= 0:
-        raise ValueError(
+        raise InputError(
             f"material {material.name!r}: d31^2 Y >= epsilon_33^T (coupling factor >= 1), "
             "the constants are inconsistent"
         )
@@ -210,7 +211,7 @@ def _location_rows(spans: Sequence[Sequence[tuple[int, int, float]]], n_dof: int
         for dof_a, dof_b, k in channel:
             for dof in (dof_a, dof_b):
                 if not 0 <= dof < n_dof:
-                    raise ValueError(f"spans[{j}]: DOF {dof} is not in 0..{n_dof - 1}")
+                    raise InputError(f"spans[{j}]: DOF {dof} is not in 0..{n_dof - 1}")
             # Eq. (43): -k at the left-edge rotation, +k at the right-edge rotation
             rows[j, dof_a] -= k
             rows[j, dof_b] += k

@@ -36,6 +36,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array, check_symmetric
 
 __all__ = [
@@ -54,7 +55,7 @@ __all__ = [
 SINGULAR_PIVOT_RTOL = 1e-10
 
 
-class ReductionError(ValueError):
+class ReductionError(InputError):
     """The model cannot be reduced onto the retained DOFs."""
 
 
@@ -114,13 +115,13 @@ def normal_modes(
     n = M.shape[0]
     if n_modes is None:
         if scipy.sparse.issparse(M):
-            raise ValueError("n_modes is required for sparse matrices")
+            raise InputError("n_modes is required for sparse matrices")
         n_modes = n
     if not 1 <= n_modes <= n:
-        raise ValueError(f"n_modes must be in 1..{n}, got {n_modes}")
+        raise InputError(f"n_modes must be in 1..{n}, got {n_modes}")
     if scipy.sparse.issparse(M) or scipy.sparse.issparse(K):
         if n_modes >= n - 1:
-            raise ValueError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
+            raise InputError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
         Ms = scipy.sparse.csc_array(M)
         Ks = scipy.sparse.csc_array(K)
         lam, phi = scipy.sparse.linalg.eigsh(Ks, k=n_modes, M=Ms, sigma=sigma, which="LM")
@@ -180,7 +181,7 @@ def _inputs(M, C, K, K_s, K_D, retained, recovery):
     if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
         raise ShapeError(f"retained must be a non-empty 1-d sequence of DOF indices, got {idx!r}")
     if np.any(idx < 0) or np.any(idx >= n) or np.unique(idx).size != idx.size:
-        raise ValueError(f"retained must be distinct DOF indices in 0..{n - 1}")
+        raise InputError(f"retained must be distinct DOF indices in 0..{n - 1}")
     return M, C, K, K_s, K_D, idx.astype(np.intp), R
 
 
@@ -294,7 +295,7 @@ def serep(
     M, C, K, K_s, K_D, idx, R = _inputs(M, C, K, K_s, K_D, retained, recovery)
     n_modes = idx.size if n_modes is None else int(n_modes)
     if not 1 <= n_modes <= idx.size:
-        raise ValueError(f"n_modes must be in 1..{idx.size} (the retained DOFs), got {n_modes}")
+        raise InputError(f"n_modes must be in 1..{idx.size} (the retained DOFs), got {n_modes}")
     phi = normal_modes(M, K, n_modes=n_modes).phi
     phi_r = phi[idx]
     s = np.linalg.svd(phi_r, compute_uv=False)

@@ -13,6 +13,8 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
+from ident.foundation.errors import InputError
+
 __all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_files", "atomic_write_text"]
 
 
@@ -33,11 +35,11 @@ def atomic_output(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO
         Write to it; on an exception the temporary file is removed and ``path`` is untouched.
     """
     if mode not in ("wb", "w"):
-        raise ValueError(f"mode must be one of 'wb', 'w', got {mode!r}")
+        raise InputError(f"mode must be one of 'wb', 'w', got {mode!r}")
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
-        raise ValueError(f"cannot write {target}: folder {folder} does not exist")
+        raise InputError(f"cannot write {target}: folder {folder} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     try:
         # mkstemp makes the file private (0600); the output gets the usual mode (0666 & ~umask)
@@ -80,7 +82,7 @@ def atomic_write_files(
     """
     out = Path(folder)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"cannot write into {out}: it exists and is not a folder")
+        raise InputError(f"cannot write into {out}: it exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     for name in set(stale) - set(files):
         with contextlib.suppress(FileNotFoundError):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array
 
 __all__ = ["StateSpace", "from_model", "from_second_order", "state_space"]
@@ -62,7 +63,7 @@ def _labels(labels: Sequence[str] | None, n: int, prefix: str, name: str) -> tup
         return tuple(f"{prefix}{i + 1}" for i in range(n))
     out = tuple(str(s) for s in labels)
     if len(out) != n:
-        raise ValueError(f"{name} must have {n} entries, got {len(out)}")
+        raise InputError(f"{name} must have {n} entries, got {len(out)}")
     return out
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ident.foundation.errors import InputError
+
 __all__ = [
     "ShapeError",
     "as_float_array",
@@ -23,7 +25,7 @@ __all__ = [
 ]
 
 
-class ShapeError(ValueError):
+class ShapeError(InputError):
     """An array argument has the wrong number of dimensions or the wrong shape."""
 
 
@@ -65,15 +67,15 @@ def as_float_array(
     try:
         arr = np.array(value, copy=True)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
+        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
     if arr.dtype == object or not (
         np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
     ):
-        raise ValueError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+        raise InputError(f"{name} must be a numeric array, got dtype {arr.dtype}")
     if np.iscomplexobj(arr):
         if not allow_complex:
             if np.any(arr.imag != 0):
-                raise ValueError(f"{name} must be real, got complex values")
+                raise InputError(f"{name} must be real, got complex values")
             arr = arr.real
         else:
             arr = arr.astype(np.complex128)
@@ -89,7 +91,7 @@ def as_float_array(
     ):
         raise ShapeError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, found NaN or inf")
+        raise InputError(f"{name} must be finite, found NaN or inf")
     return arr
 
 
@@ -113,7 +115,7 @@ def check_symmetric(M: np.ndarray, name: str, *, rtol: float = 1e-10) -> np.ndar
     _square(M, name)
     scale = float(np.max(np.abs(M))) if M.size else 0.0
     if np.max(np.abs(M - M.T), initial=0.0) > rtol * scale:
-        raise ValueError(f"{name} must be symmetric (to {rtol:g} relative), it is not")
+        raise InputError(f"{name} must be symmetric (to {rtol:g} relative), it is not")
     return 0.5 * (M + M.T)
 
 
@@ -123,7 +125,7 @@ def check_positive_semidefinite(M: np.ndarray, name: str, *, rtol: float = 1e-10
     eig = np.linalg.eigvalsh(S)
     scale = max(float(np.max(np.abs(eig), initial=0.0)), np.finfo(float).tiny)
     if eig.size and eig[0] < -rtol * scale * max(1, S.shape[0]):
-        raise ValueError(
+        raise InputError(
             f"{name} must be positive semidefinite, its smallest eigenvalue is {eig[0]:.3g}"
         )
     return S
@@ -136,7 +138,7 @@ def check_positive_definite(M: np.ndarray, name: str, *, rtol: float = 1e-12) ->
     scale = float(np.max(np.abs(eig), initial=0.0))
     if eig.size == 0 or eig[0] <= rtol * scale:
         smallest = eig[0] if eig.size else float("nan")
-        raise ValueError(
+        raise InputError(
             f"{name} must be positive definite, its smallest eigenvalue is {smallest:.3g}"
         )
     return S
@@ -146,7 +148,7 @@ def check_choice(value: str, name: str, allowed: Sequence[str]) -> str:
     """Check a string option against a tuple of allowed values (never a substring test)."""
     if not isinstance(value, str) or value not in tuple(allowed):
         options = ", ".join(repr(a) for a in allowed)
-        raise ValueError(f"{name} must be one of {options}, got {value!r}")
+        raise InputError(f"{name} must be one of {options}, got {value!r}")
     return value
 
 
@@ -158,5 +160,5 @@ def check_labels(value: Any, name: str, n: int, default_prefix: str) -> tuple[st
     if len(labels) != n:
         raise ShapeError(f"{name} must have {n} entries, got {len(labels)}")
     if len(set(labels)) != n:
-        raise ValueError(f"{name} must be unique, got {labels}")
+        raise InputError(f"{name} must be unique, got {labels}")
     return labels

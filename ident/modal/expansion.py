@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array, check_symmetric
 from ident.modal.extraction import mac
 
@@ -114,7 +115,7 @@ def _dof_indices(measured: Any, n: int) -> np.ndarray:
     if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
         raise ShapeError(f"measured must be a non-empty 1-d sequence of DOF indices, got {idx!r}")
     if np.any(idx < 0) or np.any(idx >= n) or np.unique(idx).size != idx.size:
-        raise ValueError(f"measured must be distinct DOF indices in 0..{n - 1}, got {idx.tolist()}")
+        raise InputError(f"measured must be distinct DOF indices in 0..{n - 1}, got {idx.tolist()}")
     return idx.astype(np.intp)
 
 
@@ -154,14 +155,14 @@ def expand_serep(
     idx = _dof_indices(measured, n)
     phi_m = _shapes(phi_m, "phi_m", idx.size)
     if p > idx.size:
-        raise ValueError(
+        raise InputError(
             f"SEREP needs at most as many a-priori modes as measured DOFs: {p} modes, "
             f"{idx.size} measured DOFs"
         )
     Phi_m = Phi[idx]
     s = np.linalg.svd(Phi_m, compute_uv=False)
     if s[-1] <= _SEREP_RANK_RTOL * s[0]:
-        raise ValueError(
+        raise InputError(
             "the a-priori modes are not independent at the measured DOFs (Phi_m is rank "
             "deficient); measure other DOFs or use fewer modes"
         )
@@ -225,7 +226,7 @@ def expand_dynamic(
             lu = scipy.linalg.lu_factor(D_ss, check_finite=False)
         # a pivot at the rounding level of the block: the unmeasured part resonates at lam
         if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * np.max(np.abs(D_ss)):
-            raise ValueError(
+            raise InputError(
                 f"D_ss(lam[{i}]) is singular: lam[{i}] = {s:.6g} is an eigenvalue of the model "
                 "with the measured DOFs held; dynamic expansion is undefined there"
             )
@@ -283,7 +284,7 @@ def coordinates_from_outputs(
         elif label in model.sensor_labels:
             rows.append(model.K_s[model.sensor_labels.index(label)])
         else:
-            raise ValueError(
+            raise InputError(
                 f"measured DOF {label!r} is neither a recovery DOF {model.recovery_labels} nor "
                 f"a sensor {model.sensor_labels} of the model"
             )
@@ -291,14 +292,14 @@ def coordinates_from_outputs(
     scale = np.linalg.norm(W, axis=1)
     fixed = [labels[i] for i in np.flatnonzero(scale == 0)]
     if fixed:
-        raise ValueError(
+        raise InputError(
             f"measured DOFs {fixed} do not move in the model (their recovery rows are zero: "
             "a support there?); the beam description does not match the test"
         )
     s = np.linalg.svd(W, compute_uv=False)
     rank = int(np.sum(s > rcond * s[0])) if s.size else 0
     if rank < model.n_dof:
-        raise ValueError(
+        raise InputError(
             f"the measured DOFs ({', '.join(labels)}) determine only {rank} of the model's "
             f"{model.n_dof} coordinates; measure more DOFs"
         )

@@ -49,6 +49,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from ident.foundation.atomic import atomic_write_text
+from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.modal.frf import FRFData
 
@@ -202,13 +203,13 @@ class SelectionCriteria:
         for name in ("tol_f", "tol_zeta", "zeta_max"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive, got {v}")
+                raise InputError(f"{name} must be positive, got {v}")
         for name in ("mac_min", "mpc_min"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {v}")
+                raise InputError(f"{name} must be in [0, 1], got {v}")
         if self.min_stable is not None and int(self.min_stable) < 1:
-            raise ValueError(f"min_stable must be >= 1, got {self.min_stable}")
+            raise InputError(f"min_stable must be >= 1, got {self.min_stable}")
 
     def stable_count(self, n_orders: int) -> int:
         """The minimum cluster size for a sweep over ``n_orders`` orders."""
@@ -453,12 +454,12 @@ class ModalResult:
                 source=d.get("source", ""),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"not a modal result record: {exc}") from exc
+            raise InputError(f"not a modal result record: {exc}") from exc
 
     def residues(self) -> np.ndarray:
         """Residue matrices ``R_r = phi_r L_r^T``, shape ``(n_modes, n_dof, m)``."""
         if self.L is None:
-            raise ValueError("this modal result has no participation factors L")
+            raise InputError("this modal result has no participation factors L")
         return np.einsum("or,ri->roi", self.phi, self.L)
 
 
@@ -643,7 +644,7 @@ def _band(frf: FRFData, fmin: float | None, fmax: float | None) -> tuple[FRFData
     lo = float(frf.f[frf.f > 0][0]) if fmin is None else float(fmin)
     hi = float(frf.f[-1]) if fmax is None else float(fmax)
     if not 0 < lo < hi:
-        raise ValueError(f"the band must satisfy 0 < fmin < fmax, got fmin={lo}, fmax={hi} Hz")
+        raise InputError(f"the band must satisfy 0 < fmin < fmax, got fmin={lo}, fmax={hi} Hz")
     return frf.band(lo, hi), lo, hi
 
 
@@ -690,13 +691,13 @@ def _lscf_poles(r, s, t, n: int, n_max: int, dt: float) -> tuple[np.ndarray, np.
 def _check_orders(orders: Sequence[int] | None, max_order: int, step: int, low: int) -> list[int]:
     if orders is None:
         if max_order < low:
-            raise ValueError(f"max_order must be at least {low}, got {max_order}")
+            raise InputError(f"max_order must be at least {low}, got {max_order}")
         orders = range(low, max_order + 1, step)
     out = sorted({int(o) for o in orders})
     if not out or out[0] < low:
-        raise ValueError(f"orders must be integers >= {low}, got {list(orders)[:5]}")
+        raise InputError(f"orders must be integers >= {low}, got {list(orders)[:5]}")
     if len(out) < 2:
-        raise ValueError("a stabilization sweep needs at least 2 model orders")
+        raise InputError("a stabilization sweep needs at least 2 model orders")
     return out
 
 
@@ -989,7 +990,7 @@ def impulse_response(frf: FRFData) -> tuple[np.ndarray, float]:
     f = frf.f
     df = f[1] - f[0]
     if f[0] != 0 or np.max(np.abs(np.diff(f) - df)) > 1e-9 * df:
-        raise ValueError("ERA from FRFs needs a uniform frequency axis starting at 0 Hz")
+        raise InputError("ERA from FRFs needs a uniform frequency axis starting at 0 Hz")
     return np.fft.irfft(frf.H, axis=0), 2.0 * float(f[-1])
 
 
@@ -1064,7 +1065,7 @@ def era(
         source = data.source
     else:
         if fs is None:
-            raise ValueError("fs is required for time data")
+            raise InputError("fs is required for time data")
         Y = as_float_array(data, "data")
         if Y.ndim == 2:
             Y = Y[:, :, None]
@@ -1073,7 +1074,7 @@ def era(
     fs = float(fs)
     stop = Y.shape[0] if n_samples is None else start + int(n_samples)
     if not 0 <= start < stop <= Y.shape[0]:
-        raise ValueError(f"start={start}, n_samples={n_samples} do not fit {Y.shape[0]} samples")
+        raise InputError(f"start={start}, n_samples={n_samples} do not fit {Y.shape[0]} samples")
     Y = Y[start:stop]
     n_t, l, q = Y.shape
     order_list = _check_orders(orders, max_order, 2, 2)
@@ -1082,9 +1083,9 @@ def era(
     avail = n_t - rows - 1
     cols = min(avail, max(n_max, 4000 // q)) if cols is None else int(cols)
     if not 1 <= cols <= avail:
-        raise ValueError(f"cols must be in [1, {avail}] for {n_t} samples, got {cols}")
+        raise InputError(f"cols must be in [1, {avail}] for {n_t} samples, got {cols}")
     if cols * q < n_max or rows * l < n_max:
-        raise ValueError(
+        raise InputError(
             f"{n_t} samples of {l} responses x {q} references are too few for order {n_max} "
             f"with {rows} block rows"
         )

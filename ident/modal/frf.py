@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array, check_choice, check_labels
 
 if TYPE_CHECKING:
@@ -112,7 +113,7 @@ class FRFData:
         if H.shape[0] != f.size:
             raise ShapeError(f"H must have {f.size} frequency lines (as f), got shape {H.shape}")
         if f.size > 1 and np.any(np.diff(f) <= 0):
-            raise ValueError("f must be strictly increasing")
+            raise InputError("f must be strictly increasing")
         _, l, m = H.shape
         coh = None
         if self.coherence is not None:
@@ -140,7 +141,7 @@ class FRFData:
             object.__setattr__(self, name, units)
         decay = float(self.window_decay)
         if not np.isfinite(decay) or decay < 0:
-            raise ValueError(f"window_decay must be finite and >= 0 [1/s], got {decay}")
+            raise InputError(f"window_decay must be finite and >= 0 [1/s], got {decay}")
         object.__setattr__(self, "window_decay", decay)
         object.__setattr__(self, "n_averages", int(self.n_averages))
         object.__setattr__(self, "extra", dict(self.extra))
@@ -168,7 +169,7 @@ class FRFData:
         if fmax is not None:
             keep &= self.f <= fmax
         if keep.sum() < 2:
-            raise ValueError(
+            raise InputError(
                 f"the band fmin={fmin} Hz, fmax={fmax} Hz keeps fewer than 2 of the "
                 f"{self.f.size} lines from {self.f[0]:g} to {self.f[-1]:g} Hz"
             )
@@ -201,7 +202,7 @@ def _window(kind: str, n: int, fs: float, exponential_end: float) -> tuple[np.nd
     if kind == "rectangular":
         return np.ones(n), 0.0
     if not 0.0 < exponential_end < 1.0:
-        raise ValueError(f"exponential_end must be in (0, 1), got {exponential_end}")
+        raise InputError(f"exponential_end must be in (0, 1), got {exponential_end}")
     # w[k] = exp(-decay k / fs) with w[n] = exponential_end at the end of the segment
     decay = -np.log(exponential_end) * fs / n
     return np.exp(-decay * np.arange(n) / fs), float(decay)
@@ -232,16 +233,16 @@ class WelchAverager:
         check_choice(estimator, "estimator", ESTIMATORS)
         self.fs = float(fs)
         if not np.isfinite(self.fs) or self.fs <= 0:
-            raise ValueError(f"fs must be a positive sample rate [Hz], got {fs}")
+            raise InputError(f"fs must be a positive sample rate [Hz], got {fs}")
         if estimator == "H2" and n_inputs != 1:
-            raise ValueError(f"estimator 'H2' needs exactly one reference, got {n_inputs}")
+            raise InputError(f"estimator 'H2' needs exactly one reference, got {n_inputs}")
         self.m, self.l, self.nperseg = int(n_inputs), int(n_outputs), int(nperseg)
         self.window, self.estimator = window, estimator
         self.w, self.decay = _window(window, self.nperseg, self.fs, exponential_end)
         self.wx = self.w.copy()
         if force_window is not None:
             if window != "exponential":
-                raise ValueError("force_window applies to the exponential (impact) window only")
+                raise InputError("force_window applies to the exponential (impact) window only")
             self.wx[round(force_window * self.fs):] = 0.0
         n_f = self.nperseg // 2 + 1
         self.Gxx = np.zeros((n_f, self.m, self.m), dtype=complex)
@@ -266,7 +267,7 @@ class WelchAverager:
     def result(self, **labels: Any) -> FRFData:
         """The FRFs and multiple coherence of the segments so far (labels as in FRFData)."""
         if self.count < self.m:
-            raise ValueError(
+            raise InputError(
                 f"{self.count} segment(s) cannot separate {self.m} references: need at least "
                 f"{self.m} averages (longer record or shorter nperseg)"
             )
@@ -276,7 +277,7 @@ class WelchAverager:
         eig = np.linalg.eigvalsh(self.Gxx)
         excited = eig[:, 0] > 1e-10 * max(float(eig[:, -1].max()), np.finfo(float).tiny)
         if not excited.any():
-            raise ValueError("the references carry no excitation (G_xx = 0 at every line)")
+            raise InputError("the references carry no excitation (G_xx = 0 at every line)")
         H1 = np.zeros_like(self.Gyx)
         # H1 Gxx = Gyx  ->  H1^T = Gxx^-T Gyx^T, solved line by line
         H1[excited] = np.swapaxes(np.linalg.solve(
@@ -304,9 +305,9 @@ class WelchAverager:
 def segment_starts(n: int, nperseg: int, noverlap: int) -> range:
     """Start indices of the full segments of a record of ``n`` samples."""
     if not 2 <= nperseg <= n:
-        raise ValueError(f"nperseg must be between 2 and the record length {n}, got {nperseg}")
+        raise InputError(f"nperseg must be between 2 and the record length {n}, got {nperseg}")
     if not 0 <= noverlap < nperseg:
-        raise ValueError(f"noverlap must be in [0, nperseg), got {noverlap}")
+        raise InputError(f"noverlap must be in [0, nperseg), got {noverlap}")
     return range(0, n - nperseg + 1, nperseg - noverlap)
 
 
@@ -404,7 +405,7 @@ def estimate_frf(
         starts = segment_starts(n, nperseg, noverlap)
     starts = [int(s) for s in starts]
     if not starts or min(starts) < 0 or max(starts) + nperseg > n:
-        raise ValueError(
+        raise InputError(
             f"segment starts must lie in [0, {n - nperseg}] for nperseg={nperseg}, got "
             f"{starts[:3]}{'...' if len(starts) > 3 else ''}"
         )
@@ -447,7 +448,7 @@ def detect_impacts(
     force = as_float_array(force, "force", ndim=1)
     level = threshold * np.max(np.abs(force), initial=0.0)
     if level <= 0:
-        raise ValueError("force has no impact (it is zero everywhere)")
+        raise InputError("force has no impact (it is zero everywhere)")
     above = np.flatnonzero(np.abs(force) >= level)
     hits: list[int] = []
     dead = round(min_spacing * fs)
@@ -483,17 +484,17 @@ def frf_from_recording(
     refs = list(references or [c for c in g.channels if setup.channel(c).role == "reference"])
     resps = list(responses or [c for c in g.channels if setup.channel(c).role == "response"])
     if not refs or not resps:
-        raise ValueError(
+        raise InputError(
             f"group {g.name!r} needs references and responses (found {refs} and {resps})"
         )
     exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
     window = window or _WINDOWS.get(exc, "hann")
     nperseg = int(nperseg or setup.excitation.get("frame_samples") or 0)
     if nperseg <= 0:
-        raise ValueError("the recording does not state a frame length: give nperseg")
+        raise InputError("the recording does not state a frame length: give nperseg")
     overlap = (0.5 if window == "hann" else 0.0) if overlap is None else overlap
     if not 0 <= overlap < 1:
-        raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+        raise InputError(f"overlap must be in [0, 1), got {overlap}")
     avg = WelchAverager(len(refs), len(resps), g.fs, nperseg, window=window,
                         exponential_end=exponential_end, estimator=estimator)
     starts = segment_starts(g.n_samples, nperseg, round(overlap * nperseg))

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.errors import InputError
 from ident.modal.extraction import STATUS_LABELS, ModalResult, StabilizationDiagram
 from ident.modal.frf import FRFData
 
@@ -114,7 +115,7 @@ def plot_frf(
     list of matplotlib.lines.Line2D
     """
     if not (0 <= output < frf.n_outputs and 0 <= input < frf.n_inputs):
-        raise ValueError(
+        raise InputError(
             f"output must be in [0, {frf.n_outputs}) and input in [0, {frf.n_inputs}), got "
             f"{output}, {input}"
         )
@@ -124,7 +125,7 @@ def plot_frf(
     lines = ax.semilogy(frf.f, np.abs(h), label=name, linewidth=0.9)
     if modes is not None:
         if modes.L is None or modes.phi.shape[0] != frf.n_outputs:
-            raise ValueError("the modes need participation factors at the FRF's DOFs to overlay")
+            raise InputError("the modes need participation factors at the FRF's DOFs to overlay")
         jw = 1j * 2 * np.pi * frf.f[:, None]
         lam = modes.lam[None, :] - frf.window_decay
         R = modes.phi[output] * modes.L[:, input]
@@ -146,9 +147,9 @@ def plot_frf(
 def plot_coherence(frf: FRFData, *, output: int = 0, ax: Axes | None = None) -> Line2D:
     """Multiple coherence of one response."""
     if frf.coherence is None:
-        raise ValueError("this FRF set has no coherence")
+        raise InputError("this FRF set has no coherence")
     if not 0 <= output < frf.n_outputs:
-        raise ValueError(f"output must be in [0, {frf.n_outputs}), got {output}")
+        raise InputError(f"output must be in [0, {frf.n_outputs}), got {output}")
     ax = _axes(ax)
     (line,) = ax.plot(frf.f, frf.coherence[:, output], linewidth=0.9, label=frf.outputs[output])
     ax.set_ylim(0, 1.05)

@@ -41,6 +41,7 @@ import pandas as pd
 import scipy.linalg
 
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.modal.extraction import ModalResult
 
 __all__ = ["ModalScaling", "scale_to_residues"]
@@ -77,7 +78,7 @@ def _output_rows(model: StructuralModel, labels) -> np.ndarray:
         elif label in model.sensor_labels:
             t = model.K_s[model.sensor_labels.index(label)]
         else:
-            raise ValueError(f"measured DOF {label!r} is not a recovery DOF or sensor of the model")
+            raise InputError(f"measured DOF {label!r} is not a recovery DOF or sensor of the model")
         rows.append(np.concatenate([np.zeros(n), t]))
     return np.asarray(rows)
 
@@ -86,7 +87,7 @@ def _input_columns(model: StructuralModel, labels, B: np.ndarray) -> np.ndarray:
     cols = []
     for label in labels:
         if label not in model.actuator_labels:
-            raise ValueError(
+            raise InputError(
                 f"reference {label!r} is not an actuator of the model {model.actuator_labels}: "
                 "only actuator-driven residues can scale the model's input matrix"
             )
@@ -113,7 +114,7 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
         the opposite phase.
     """
     if modes.L is None:
-        raise ValueError("the measured modes carry no participation factors L (residues)")
+        raise InputError("the measured modes carry no participation factors L (residues)")
     A, B, _ = model.state_space()
     C_out = _output_rows(model, modes.dof_labels)
     B_in = _input_columns(model, modes.input_labels, B)
@@ -129,13 +130,13 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
         R_meas = np.outer(modes.phi[:, r], modes.L[r])
         proj = float(np.real(np.vdot(R_model, R_meas)))
         if not proj > 0:
-            raise ValueError(
+            raise InputError(
                 f"mode {r + 1} ({abs(lam_m) / (2 * np.pi):.4g} Hz): the measured residue has the "
                 "opposite phase of the model's; check the channel polarity"
             )
         j = int(np.argmin(np.abs(omega - abs(lam[k]))))  # the undamped mode it belongs to
         if j + 1 in [row["model mode"] for row in rows]:
-            raise ValueError(
+            raise InputError(
                 f"measured modes {[row['f [Hz]'] for row in rows if row['model mode'] == j + 1]}"
                 f" and {abs(lam_m) / (2 * np.pi):.4g} Hz pair with the same model mode {j + 1}"
             )

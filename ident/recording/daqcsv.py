@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ident.foundation.errors import InputError
 from ident.recording.writer import ChannelInfo, UnitError, normalize_unit
 
 __all__ = ["CSVError", "CSVFile", "iter_csv", "read_csv_header"]
@@ -38,7 +39,7 @@ _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6}
 _HEADER = re.compile(r"^\s*(?P<name>.*?)\s*(?:\[(?P<u1>[^\]]*)\]|\((?P<u2>[^)]*)\))\s*$")
 
 
-class CSVError(ValueError):
+class CSVError(InputError):
     """A DAQ CSV file cannot be read: truncated, corrupt, or inconsistent."""
 
 

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
 from ident.recording.daqcsv import iter_csv, read_csv_header
@@ -37,7 +38,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     """``"uff"`` or ``"csv"`` from the suffix, else from the first line of the file."""
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"input {p} does not exist")
+        raise InputError(f"input {p} does not exist")
     suffix = p.suffix.lower()
     if suffix in _UFF_SUFFIXES:
         return "uff"
@@ -47,7 +48,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         first = fh.readline()
     if first.rstrip(b"\r\n").strip() == b"-1":
         return "uff"
-    raise ValueError(f"{p}: cannot tell the format (not .uff/.unv/.csv and no UFF delimiter)")
+    raise InputError(f"{p}: cannot tell the format (not .uff/.unv/.csv and no UFF delimiter)")
 
 
 def load_channel_map(path: str | os.PathLike[str]) -> tuple[ChannelInfo, ...]:
@@ -59,7 +60,7 @@ def load_channel_map(path: str | os.PathLike[str]) -> tuple[ChannelInfo, ...]:
     """
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"channel map {p} does not exist")
+        raise InputError(f"channel map {p} does not exist")
     try:
         if p.suffix.lower() == ".json":
             records = json.loads(p.read_text(encoding="utf-8"))
@@ -71,17 +72,17 @@ def load_channel_map(path: str | os.PathLike[str]) -> tuple[ChannelInfo, ...]:
             records = [{k: v for k, v in r.items() if v.strip() != ""}
                        for r in frame.to_dict(orient="records")]
     except (json.JSONDecodeError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ValueError(f"channel map {p} is not readable: {exc}") from exc
+        raise InputError(f"channel map {p} is not readable: {exc}") from exc
     if not isinstance(records, list):
-        raise ValueError(f"channel map {p} must be a list of channels")
+        raise InputError(f"channel map {p} must be a list of channels")
     try:
         channels = tuple(ChannelInfo.from_dict(r) for r in records)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"channel map {p}: {exc}") from exc
+        raise InputError(f"channel map {p}: {exc}") from exc
     names = [c.name for c in channels]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise ValueError(f"channel map {p}: duplicate channel names {dup}")
+        raise InputError(f"channel map {p}: duplicate channel names {dup}")
     return channels
 
 
@@ -96,7 +97,7 @@ def _merge_channels(
     merged: dict[str, ChannelInfo] = {}
     for c in found:
         if c.name in merged and merged[c.name].unit != c.unit:
-            raise ValueError(
+            raise InputError(
                 f"{source}: channel {c.name!r} appears in two inputs with units "
                 f"{merged[c.name].unit!r} and {c.unit!r}"
             )
@@ -107,7 +108,7 @@ def _merge_channels(
     missing = sorted(set(merged) - set(umap))
     extra = sorted(set(umap) - set(merged))
     if missing or extra:
-        raise ValueError(
+        raise InputError(
             f"the channel map does not match the data: channels in the data but not in the map: "
             f"{missing}; in the map but not in the data: {extra}"
         )
@@ -115,7 +116,7 @@ def _merge_channels(
     for name, c in merged.items():
         u = umap[name]
         if u.unit != c.unit:
-            raise ValueError(
+            raise InputError(
                 f"the channel map does not match the data: channel {name!r} is in {c.unit!r} in "
                 f"{source}, the map says {u.unit!r}"
             )
@@ -177,10 +178,10 @@ def ingest(
         paths = [paths]
     inputs = [Path(p) for p in paths]
     if not inputs:
-        raise ValueError("ingest needs at least one input file")
+        raise InputError("ingest needs at least one input file")
     out = Path(output)
     if any(p.resolve() == out.resolve() for p in inputs if p.exists()):
-        raise ValueError(f"output {out} is one of the inputs")
+        raise InputError(f"output {out} is one of the inputs")
     layouts: list[tuple[Path, str, Any]] = []
     found: list[ChannelInfo] = []
     extra: dict[str, Any] = {}

@@ -39,6 +39,7 @@ from pyuff.datasets.dataset_164 import _extract164
 from pyuff.datasets.dataset_2411 import _extract2411
 
 from ident.foundation.atomic import atomic_output
+from ident.foundation.errors import InputError
 from ident.modal.extraction import ModalResult
 from ident.modal.frf import FRFData
 from ident.recording.writer import ChannelInfo, Recording, UnitError, normalize_unit
@@ -76,7 +77,7 @@ _FUNC_KINDS = {1: "time", 4: "frf", 6: "coherence"}
 _ORD_TYPES = {2: (False, "f4"), 4: (False, "f8"), 5: (True, "f4"), 6: (True, "f8")}
 
 
-class UFFError(ValueError):
+class UFFError(InputError):
     """A UFF file cannot be read: truncated, corrupt, or not supported."""
 
 
@@ -270,7 +271,7 @@ class UFFValues:
 
     def __init__(self, path: str | os.PathLike[str], dataset: UFFDataset) -> None:
         if dataset.type != 58:
-            raise ValueError(f"dataset #{dataset.index + 1} is of type {dataset.type}, not 58")
+            raise InputError(f"dataset #{dataset.index + 1} is of type {dataset.type}, not 58")
         self.path = Path(path)
         self.dataset = dataset
         kind = "58b" if dataset.binary else "58"
@@ -380,7 +381,7 @@ def snap_increment(printed: float, *, rate: bool = False) -> float:
     """
     printed = float(printed)
     if printed <= 0:
-        raise ValueError(f"abscissa increment must be positive, got {printed}")
+        raise InputError(f"abscissa increment must be positive, got {printed}")
 
     def same(x: float) -> bool:
         return f"{x:13.5E}" == f"{printed:13.5E}"
@@ -776,7 +777,7 @@ def write_uff58(
             fh.write(((line_fmt * (n_full // per_line)) % tuple(flat[:n_full].tolist())).encode())
         carry = flat[n_full:]
     if written != n_points:
-        raise ValueError(f"dataset 58: {n_points} points announced, {written} written")
+        raise InputError(f"dataset 58: {n_points} points announced, {written} written")
     if not binary and carry.size:
         fh.write(("".join(formats[:carry.size]) % tuple(carry.tolist()) + "\n").encode())
     fh.write(b"    -1\n")

@@ -77,6 +77,7 @@ try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x fast
     from zlib_ng.zlib_ng import crc32 as _crc32
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
 from ident.modal.extraction import ModalResult
@@ -140,7 +141,7 @@ _UNIT_ALIASES = MappingProxyType({
 })
 
 
-class RecordingError(ValueError):
+class RecordingError(InputError):
     """A recording cannot be read or written: not a recording, corrupt, or inconsistent."""
 
 
@@ -148,7 +149,7 @@ class TruncatedRecordingError(RecordingError):
     """A recording was cut off mid-write: it has no footer or summary (see repair_recording)."""
 
 
-class UnitError(ValueError):
+class UnitError(InputError):
     """A unit outside the vocabulary :data:`UNITS`."""
 
 
@@ -224,7 +225,7 @@ class ChannelInfo:
     def __post_init__(self) -> None:
         name = str(self.name).strip()
         if not name or not _NAME.match(name):
-            raise ValueError(
+            raise InputError(
                 f"channel name {self.name!r} must be non-empty letters, digits, spaces or _.-+"
             )
         object.__setattr__(self, "name", name)
@@ -233,7 +234,7 @@ class ChannelInfo:
         quantity = self.quantity or UNITS[unit]
         check_choice(quantity, f"channel {name!r} quantity", QUANTITIES)
         if UNITS[unit] != quantity and unit not in ("V", "-"):
-            raise ValueError(
+            raise InputError(
                 f"channel {name!r}: quantity {quantity!r} does not match unit {unit!r} "
                 f"({UNITS[unit]})"
             )
@@ -244,7 +245,7 @@ class ChannelInfo:
         if self.sensitivity is not None:
             s = float(self.sensitivity)
             if not (np.isfinite(s) and s > 0):
-                raise ValueError(f"channel {name!r}: sensitivity must be positive, got {s}")
+                raise InputError(f"channel {name!r}: sensitivity must be positive, got {s}")
             object.__setattr__(self, "sensitivity", s)
         attrs = {str(k): str(v) for k, v in dict(self.attributes).items()}
         object.__setattr__(self, "attributes", MappingProxyType(attrs))
@@ -267,9 +268,9 @@ class ChannelInfo:
         }
         unknown = set(d) - known
         if unknown:
-            raise ValueError(f"channel map entry has unknown keys {sorted(unknown)}")
+            raise InputError(f"channel map entry has unknown keys {sorted(unknown)}")
         if "name" not in d or "unit" not in d:
-            raise ValueError(f"channel map entry needs 'name' and 'unit', got {dict(d)}")
+            raise InputError(f"channel map entry needs 'name' and 'unit', got {dict(d)}")
         return cls(**{k: ("" if v is None and k not in ("sensitivity",) else v)
                       for k, v in d.items()})
 
@@ -278,7 +279,7 @@ def _freeze_json(value: Any, name: str) -> Any:
     try:
         return json.loads(json.dumps(value))
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be JSON-serializable: {exc}") from exc
+        raise InputError(f"{name} must be JSON-serializable: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -329,12 +330,12 @@ class TestSetup:
         names = [c.name for c in channels]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
-            raise ValueError(f"duplicate channel names in the channel map: {dup}")
+            raise InputError(f"duplicate channel names in the channel map: {dup}")
         object.__setattr__(self, "channels", channels)
         if self.sample_rate is not None:
             fs = float(self.sample_rate)
             if not (np.isfinite(fs) and fs > 0):
-                raise ValueError(f"sample_rate must be positive [Hz], got {fs}")
+                raise InputError(f"sample_rate must be positive [Hz], got {fs}")
             object.__setattr__(self, "sample_rate", fs)
         object.__setattr__(self, "excitation", _freeze_json(dict(self.excitation), "excitation"))
         object.__setattr__(self, "units", {str(k): str(v) for k, v in dict(self.units).items()})
@@ -342,7 +343,7 @@ class TestSetup:
         for node, xyz in dict(self.geometry).items():
             v = tuple(float(c) for c in xyz)
             if len(v) != 3:
-                raise ValueError(f"geometry of node {node!r} must be (x, y, z), got {xyz}")
+                raise InputError(f"geometry of node {node!r} must be (x, y, z), got {xyz}")
             geom[str(node)] = v
         object.__setattr__(self, "geometry", geom)
         object.__setattr__(self, "extra", _freeze_json(dict(self.extra), "extra"))
@@ -353,7 +354,7 @@ class TestSetup:
             if c.name == name:
                 return c
         names = [c.name for c in self.channels]
-        raise ValueError(f"no channel {name!r} in the channel map ({names})")
+        raise InputError(f"no channel {name!r} in the channel map ({names})")
 
     @property
     def references(self) -> tuple[ChannelInfo, ...]:
@@ -396,7 +397,7 @@ class TestSetup:
         known = {c.name for c in self.channels}
         missing = [n for n in names if n not in known]
         if missing:
-            raise ValueError(
+            raise InputError(
                 f"{source}: channels {missing} of the data are not in the channel map "
                 f"({sorted(known)})"
             )
@@ -544,7 +545,7 @@ class TimeGroupWriter:
             block_length = max(unit, unit * round(target / unit))
         block_length = int(block_length)
         if block_length <= 0 or block_length % unit:
-            raise ValueError(
+            raise InputError(
                 f"block_length must be a positive multiple of {unit} at fs={self.fs:g} Hz "
                 f"(so that block start times are whole ns), got {block_length}"
             )
@@ -562,7 +563,7 @@ class TimeGroupWriter:
         self.n_samples = 0
         self._closed = False
         if _block_log_time(owner.log_time_offset_ns, self.t0, self.fs, 0) < 0:
-            raise ValueError(
+            raise InputError(
                 f"time group {name!r}: t0 = {self.t0} s lies before the recording's time origin; "
                 f"create the writer with log_time_offset_ns >= {-round(self.t0 * 1e9)}"
             )
@@ -595,7 +596,7 @@ class TimeGroupWriter:
             raise RecordingError(f"time group {self.name!r} is closed")
         x = np.asarray(samples)
         if x.ndim != 2 or x.shape[1] != len(self.channels):
-            raise ValueError(
+            raise InputError(
                 f"time group {self.name!r}: samples must have shape (n, {len(self.channels)}), "
                 f"got {x.shape}"
             )
@@ -633,7 +634,7 @@ class TimeGroupWriter:
         if np.isfinite(total) or np.all(np.isfinite(x)):
             return
         bad = np.argwhere(~np.isfinite(x))[0]
-        raise ValueError(
+        raise InputError(
             f"time group {self.name!r}: sample {first + int(bad[0])} of channel "
             f"{self.channels[int(bad[1])]!r} is {x[tuple(bad)]} (NaN or inf samples)"
         )
@@ -680,7 +681,7 @@ class _PreviewWriter:
 
     def __init__(self, owner, group, channels, fs, t0, rate):
         if not (np.isfinite(rate) and 0 < rate <= fs):
-            raise ValueError(f"preview_rate must be in (0, fs={fs:g}] Hz, got {rate}")
+            raise InputError(f"preview_rate must be in (0, fs={fs:g}] Hz, got {rate}")
         self._owner = owner
         self._channels = channels
         self._fs, self._t0 = fs, t0
@@ -763,7 +764,7 @@ class RecordingWriter:
         self.setup = setup
         self.log_time_offset_ns = int(log_time_offset_ns)
         if self.log_time_offset_ns < 0:
-            raise ValueError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
+            raise InputError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
         self._chunk_size = int(chunk_size)
         self._stack = contextlib.ExitStack()
         self._fh: IO[bytes] = self._stack.enter_context(atomic_output(self.path, "wb"))
@@ -848,19 +849,19 @@ class RecordingWriter:
         """
         self._check_open()
         if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9_.\-]+$", name):
-            raise ValueError(f"group name must be letters, digits or _.-, got {name!r}")
+            raise InputError(f"group name must be letters, digits or _.-, got {name!r}")
         if name in self._groups:
-            raise ValueError(f"time group {name!r} already exists in {self.path}")
+            raise InputError(f"time group {name!r} already exists in {self.path}")
         check_choice(dtype, "dtype", TIME_DTYPES)
         fs = float(fs)
         if not (np.isfinite(fs) and fs > 0):
-            raise ValueError(f"fs must be a positive sample rate [Hz], got {fs}")
+            raise InputError(f"fs must be a positive sample rate [Hz], got {fs}")
         channels = [str(c) for c in channels]
         if not channels:
-            raise ValueError(f"time group {name!r} needs at least one channel")
+            raise InputError(f"time group {name!r} needs at least one channel")
         dup = sorted({c for c in channels if channels.count(c) > 1})
         if dup:
-            raise ValueError(f"time group {name!r}: duplicate channel names {dup}")
+            raise InputError(f"time group {name!r}: duplicate channel names {dup}")
         self.setup.check_channels(channels, f"time group {name!r}")
         g = TimeGroupWriter(self, name, channels, fs, float(t0), dtype, block_length, preview_rate)
         self._groups[name] = g
@@ -986,7 +987,7 @@ class RecordingWriter:
 
     def _channel(self, topic: str, encoding: str, schema_id: int, meta: Mapping[str, str]) -> int:
         if topic in self._topics:
-            raise ValueError(f"topic {topic} already exists in {self.path}")
+            raise InputError(f"topic {topic} already exists in {self.path}")
         cid = len(self._channels) + 1
         ch = Channel(id=cid, topic=topic, message_encoding=encoding, metadata=dict(meta),
                      schema_id=schema_id)
@@ -1132,7 +1133,7 @@ class RecordingWriter:
 
 def _topic_name(name: str) -> str:
     if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9_.\-]+$", name):
-        raise ValueError(f"name must be letters, digits or _.-, got {name!r}")
+        raise InputError(f"name must be letters, digits or _.-, got {name!r}")
     return name
 
 
@@ -1212,7 +1213,7 @@ class TimeData:
         try:
             return self.data[:, self.channels.index(name)]
         except ValueError:
-            raise ValueError(f"no channel {name!r} in {self.channels}") from None
+            raise InputError(f"no channel {name!r} in {self.channels}") from None
 
 
 @dataclass(frozen=True)
@@ -1387,19 +1388,19 @@ class Recording:
         """The time group ``name`` (or the only one)."""
         if name is None:
             if len(self.groups) != 1:
-                raise ValueError(
+                raise InputError(
                     f"{self.path} has {len(self.groups)} time groups {sorted(self.groups)}; "
                     "name one"
                 )
             return next(iter(self.groups.values()))
         if name not in self.groups:
-            raise ValueError(f"{self.path} has no time group {name!r} ({sorted(self.groups)})")
+            raise InputError(f"{self.path} has no time group {name!r} ({sorted(self.groups)})")
         return self.groups[name]
 
     # ------------------------------------------------------------------ time data
     def _sample_range(self, g: TimeGroupInfo, t_start, t_stop, start, stop) -> tuple[int, int]:
         if (t_start is not None or t_stop is not None) and (start is not None or stop is not None):
-            raise ValueError("give a time range (t_start, t_stop) or a sample range, not both")
+            raise InputError("give a time range (t_start, t_stop) or a sample range, not both")
         k0, k1 = 0 if start is None else int(start), g.n_samples if stop is None else int(stop)
         if t_start is not None:
             # first k with t0 + k / fs >= t_start, evaluated as the returned times are
@@ -1502,14 +1503,14 @@ class Recording:
         out = []
         for c in channels:
             if c not in g.channels:
-                raise ValueError(f"group {g.name!r} has no channel {c!r} ({list(g.channels)})")
+                raise InputError(f"group {g.name!r} has no channel {c!r} ({list(g.channels)})")
             out.append(g.channels.index(c))
         return out
 
     # ------------------------------------------------------------------ FRFs and modes
     def _single(self, topic: str):
         if topic not in self._topics:
-            raise ValueError(f"{self.path} has no topic {topic}")
+            raise InputError(f"{self.path} has no topic {topic}")
         try:
             for schema, channel, msg in self._reader.iter_messages(topics=[topic]):
                 return schema, channel, msg
@@ -1520,10 +1521,10 @@ class Recording:
     def _pick(self, names: tuple[str, ...], name: str | None, kind: str) -> str:
         if name is not None:
             if name not in names:
-                raise ValueError(f"{self.path} has no {kind} {name!r} (it has {list(names)})")
+                raise InputError(f"{self.path} has no {kind} {name!r} (it has {list(names)})")
             return name
         if len(names) != 1:
-            raise ValueError(f"{self.path} has {len(names)} {kind} sets {list(names)}; name one")
+            raise InputError(f"{self.path} has {len(names)} {kind} sets {list(names)}; name one")
         return names[0]
 
     def read_frf(self, name: str | None = None) -> FRFData:
@@ -1554,7 +1555,7 @@ class Recording:
         for a in self.attachments:
             if a.name == name:
                 return a
-        raise ValueError(f"{self.path} has no attachment {name!r}")
+        raise InputError(f"{self.path} has no attachment {name!r}")
 
     def iter_attachment(self, name: str, *, chunk: int = 1 << 20) -> Iterator[bytes]:
         """Stream the bytes of an attachment (bounded memory)."""
@@ -1823,7 +1824,7 @@ def repair_recording(
     if not src.is_file():
         raise RecordingError(f"recording {src} does not exist")
     if dst.resolve() == src.resolve():
-        raise ValueError("repair writes a new file: output must differ from the input")
+        raise InputError("repair writes a new file: output must differ from the input")
     return _copy(src, dst, strict=False)
 
 

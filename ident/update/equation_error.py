@@ -151,6 +151,7 @@ import scipy.sparse.linalg
 
 from ident.fe.model import StructuralModel, thaw_mapping
 from ident.fe.reduction import normal_modes
+from ident.foundation.errors import InputError
 from ident.foundation.validation import (
     ShapeError,
     as_float_array,
@@ -209,7 +210,7 @@ _PAIR_MAX_ENTRIES = 64
 _SPARSE_DENSITY = 0.1
 
 
-class DefinitenessError(ValueError):
+class DefinitenessError(InputError):
     """The identified M or K is not positive definite (the result is not returned)."""
 
 
@@ -258,7 +259,7 @@ def _concat_basis(
     rows, cols = np.divmod(rest, n)
     empty = np.setdiff1d(np.arange(len(parts)), param)
     if empty.size:
-        raise ValueError(f"{names[int(empty[0])]} must not be all zero")
+        raise InputError(f"{names[int(empty[0])]} must not be all zero")
     return _Basis(n=n, kind=kind, rows=rows, cols=cols, vals=vals, param=param)
 
 
@@ -285,10 +286,10 @@ def _matrix_entries(E: Any, name: str, n: int) -> tuple[np.ndarray, np.ndarray, 
         coo = E.tocoo()
         v = np.asarray(coo.data)
         if np.iscomplexobj(v) or not np.issubdtype(v.dtype, np.number):
-            raise ValueError(f"{name} must be a real matrix, got dtype {v.dtype}")
+            raise InputError(f"{name} must be a real matrix, got dtype {v.dtype}")
         v = v.astype(float)
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} must be finite, found NaN or inf")
+            raise InputError(f"{name} must be finite, found NaN or inf")
         return np.asarray(coo.row), np.asarray(coo.col), v
     dense = as_float_array(E, name, shape=(n, n))
     r, c = np.nonzero(dense)
@@ -307,7 +308,7 @@ def _check_basis_symmetric(basis: _Basis, names: Sequence[str]) -> None:
     bad = np.abs(basis.vals - mirror) > _SYMMETRY_RTOL * scale[basis.param]
     if np.any(bad):
         name = names[int(basis.param[np.argmax(bad)])]
-        raise ValueError(f"{name} must be symmetric (to {_SYMMETRY_RTOL:g} relative), it is not")
+        raise InputError(f"{name} must be symmetric (to {_SYMMETRY_RTOL:g} relative), it is not")
 
 
 def _element_basis(
@@ -328,7 +329,7 @@ def _element_basis(
             names.append(f"{label}[{j}]")
             parts.append((kind, *_matrix_entries(E, names[-1], n)))
     if not parts:
-        raise ValueError(
+        raise InputError(
             "parametrization='element' needs mass_elements, damping_basis or stiffness_elements"
         )
     basis = _concat_basis(n, parts, names)
@@ -426,7 +427,7 @@ def _check_definite(X: np.ndarray, name: str) -> None:
     except RuntimeError:  # exactly singular
         pivots = np.zeros(1)
     if np.min(pivots) <= 1e-12 * np.max(np.abs(pivots)):
-        raise ValueError(
+        raise InputError(
             f"{name} must be positive definite, its smallest LDL^T pivot is {np.min(pivots):.3g}"
         )
 
@@ -633,7 +634,7 @@ def _constrain(x: np.ndarray, Z: np.ndarray, C: np.ndarray, d: np.ndarray) -> np
 
 def _check_dense_size(n_rows: int, n_cols: int) -> None:
     if n_rows * n_cols > _MAX_DENSE_ENTRIES:
-        raise ValueError(
+        raise InputError(
             f"the dense constraint system would have {n_rows} x {n_cols} entries "
             f"(more than {_MAX_DENSE_ENTRIES:.3g}); use parametrization='element' "
             "and solver='sparse', or reduce the model first"
@@ -753,19 +754,19 @@ def _check_modes(lam: Any, phi: Any, n: int, min_modes: int) -> tuple[np.ndarray
     k = phi.shape[1]
     lam = as_float_array(lam, "lam", shape=(k,), allow_complex=True).astype(complex)
     if k < min_modes:
-        raise ValueError(
+        raise InputError(
             f"the identification needs at least {min_modes} measured mode(s) (one of each "
             f"conjugate pair), got {k}"
         )
     if np.any(lam == 0):
-        raise ValueError("lam must be nonzero (the residual of Eq. U2 is scaled by |lam|^2)")
+        raise InputError("lam must be nonzero (the residual of Eq. U2 is scaled by |lam|^2)")
     norms = np.linalg.norm(phi, axis=0)
     if np.any(norms == 0):
-        raise ValueError(f"phi has zero columns: modes {np.flatnonzero(norms == 0).tolist()}")
+        raise InputError(f"phi has zero columns: modes {np.flatnonzero(norms == 0).tolist()}")
     for i in range(k):
         for j in range(i + 1, k):
             if lam[i].imag != 0 and abs(lam[i] - np.conj(lam[j])) <= 1e-8 * abs(lam[i]):
-                raise ValueError(
+                raise InputError(
                     f"lam[{i}] and lam[{j}] are a conjugate pair: pass one eigenvalue of each "
                     "pair (the other adds no equations)"
                 )
@@ -775,7 +776,7 @@ def _check_modes(lam: Any, phi: Any, n: int, min_modes: int) -> tuple[np.ndarray
 def _check_weights(value: Any, name: str, size: int) -> np.ndarray:
     w = as_float_array(value, name, shape=(size,))
     if np.any(w <= 0):
-        raise ValueError(f"{name} must be positive, got {w.tolist()}")
+        raise InputError(f"{name} must be positive, got {w.tolist()}")
     return w
 
 
@@ -898,7 +899,7 @@ def update_matrices(
     _check_definite(M0, "M0")
     _check_definite(K0, "K0")
     if not (isinstance(min_modes, int | np.integer) and min_modes >= 1):
-        raise ValueError(f"min_modes must be an integer >= 1, got {min_modes!r}")
+        raise InputError(f"min_modes must be an integer >= 1, got {min_modes!r}")
     lam, phi = _check_modes(lam, phi, n, int(min_modes))
     k = lam.size
     weights = (
@@ -907,9 +908,9 @@ def update_matrices(
     w_change = _check_weights(change_weights, "change_weights", 3)
     for name, value in (("regularization", regularization), ("rcond", rcond)):
         if not (np.isscalar(value) and np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive number, got {value!r}")
+            raise InputError(f"{name} must be a positive number, got {value!r}")
     if not (np.isscalar(mac_threshold) and 0.0 <= mac_threshold <= 1.0):
-        raise ValueError(f"mac_threshold must be in [0, 1], got {mac_threshold!r}")
+        raise InputError(f"mac_threshold must be in [0, 1], got {mac_threshold!r}")
 
     if parametrization == "full":
         for label, mats in (
@@ -918,7 +919,7 @@ def update_matrices(
             ("stiffness_elements", stiffness_elements),
         ):
             if len(mats):
-                raise ValueError(f"{label} is used with parametrization='element' only")
+                raise InputError(f"{label} is used with parametrization='element' only")
         patterns: list[np.ndarray | None] = [None, None, None]
         if keep_pattern:
             union = (M0 != 0) | (C0 != 0) | (K0 != 0)
@@ -931,7 +932,7 @@ def update_matrices(
         basis = _full_basis(n, patterns)
     else:
         if keep_pattern:
-            raise ValueError("keep_pattern is used with parametrization='full' only")
+            raise InputError("keep_pattern is used with parametrization='full' only")
         basis = _element_basis(n, mass_elements, damping_basis, stiffness_elements)
 
     # pairing with the a-priori undamped modes (MAC), before any solve
@@ -947,7 +948,7 @@ def update_matrices(
     bad = np.flatnonzero(pairing.mac < mac_threshold)
     if bad.size:
         detail = ", ".join(f"mode {i}: best MAC {pairing.mac[i]:.3f}" for i in bad)
-        raise ValueError(
+        raise InputError(
             f"measured modes match no a-priori mode (MAC below mac_threshold="
             f"{mac_threshold:g} against the lowest {n_modes} a-priori modes): {detail}"
         )

@@ -37,6 +37,7 @@ import pandas as pd
 from ident.fe.beam import build_model
 from ident.fe.description import load_description
 from ident.fe.model import StructuralModel
+from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256, package_version
 from ident.foundation.validation import check_choice
 from ident.modal.expansion import coordinates_from_outputs
@@ -104,7 +105,7 @@ def _to_si_rates(modes: ModalResult, out_units: Sequence[str],
     factor = np.ones((modes.phi.shape[0], modes.lam.size), dtype=complex)
     for i, unit in enumerate(out_units):
         if unit not in _RESPONSE_UNITS:
-            raise ValueError(
+            raise InputError(
                 f"{source}: response {modes.dof_labels[i]!r} is in {unit!r}; the identification "
                 f"takes {', '.join(_RESPONSE_UNITS)}"
             )
@@ -114,7 +115,7 @@ def _to_si_rates(modes: ModalResult, out_units: Sequence[str],
     if L is not None:
         bad = [u for u in in_units if u not in _REFERENCE_UNITS]
         if bad:
-            raise ValueError(f"{source}: references in {bad}; the scaling to residues needs "
+            raise InputError(f"{source}: references in {bad}; the scaling to residues needs "
                              "actuator voltages (V, mV)")
         L = L / np.array([_REFERENCE_UNITS[u] for u in in_units])[None, :]
     phi = modes.phi * factor
@@ -131,7 +132,7 @@ def _check_bands(spans: Sequence[tuple[float | None, float | None]]) -> None:
                    for lo, hi in spans)
     for (lo1, hi1), (lo2, _) in itertools.pairwise(edges):
         if lo2 < hi1:
-            raise ValueError(f"bands [{lo1:g}, {hi1:g}] and [{lo2:g}, ...] Hz overlap: a mode "
+            raise InputError(f"bands [{lo1:g}, {hi1:g}] and [{lo2:g}, ...] Hz overlap: a mode "
                              "in both would be identified twice")
 
 
@@ -230,7 +231,7 @@ def identify(
                if d in known and (response_dofs is None or d in response_dofs)]
         if len(use) < a_priori.n_dof:
             everything = set(a_priori.recovery_labels) | set(a_priori.sensor_labels)
-            raise ValueError(
+            raise InputError(
                 f"{rec_path.name}: its response DOFs match only {len(use)} measured DOFs of the "
                 f"beam description {beam_path.name} (not in it: "
                 f"{sorted(set(dofs) - everything)}; piezo sensors "
@@ -244,7 +245,7 @@ def identify(
                     for lo, hi in spans])
     modes = _to_si_rates(modes, frf.output_units, frf.input_units, rec_path.name)
     if modes.lam.size == 0:
-        raise ValueError(f"{rec_path.name}: no physical modes found in {spans} Hz")
+        raise InputError(f"{rec_path.name}: no physical modes found in {spans} Hz")
     labels = list(modes.dof_labels or ())
     phi = coordinates_from_outputs(a_priori, modes.phi, labels)
     if shapes == "real":
