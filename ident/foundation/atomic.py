@@ -11,7 +11,7 @@ import os
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from ident.foundation.errors import InputError
 
@@ -19,7 +19,7 @@ __all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_files", "atomic_
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
+def atomic_output(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
     """Open a temporary file next to ``path``; on success rename it to ``path``.
 
     Parameters
@@ -46,8 +46,12 @@ def atomic_output(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
-        kwargs = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
-        with os.fdopen(fd, mode, **kwargs) as fh:
+        # one literal mode per call: os.fdopen's overloads tell text from binary by it
+        fh: IO[Any] = (
+            os.fdopen(fd, "w", encoding="utf-8", newline="") if mode == "w"
+            else os.fdopen(fd, "wb")
+        )
+        with fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())

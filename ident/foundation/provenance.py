@@ -6,6 +6,7 @@ import hashlib
 import os
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 __all__ = ["file_sha256", "package_version", "provenance_record"]
 
@@ -29,7 +30,9 @@ def file_sha256(path: str | os.PathLike[str], *, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def provenance_record(inputs: dict[str, str | os.PathLike[str]] | None = None, **extra) -> dict:
+def provenance_record(
+    inputs: dict[str, str | os.PathLike[str]] | None = None, **extra: Any
+) -> dict[str, Any]:
     """A JSON-serializable record: producer, version and inputs' SHA-256.
 
     Parameters
@@ -39,7 +42,7 @@ def provenance_record(inputs: dict[str, str | os.PathLike[str]] | None = None, *
     **extra
         Further JSON-serializable settings to record (method, options, ...).
     """
-    record: dict = {"producer": _DIST, "version": package_version(), "inputs": {}}
+    record: dict[str, Any] = {"producer": _DIST, "version": package_version(), "inputs": {}}
     for role, path in (inputs or {}).items():
         p = Path(path)
         record["inputs"][role] = {"path": p.name, "sha256": file_sha256(p)}
