@@ -281,9 +281,11 @@ def _full_basis(n: int, patterns: Sequence[np.ndarray | None]) -> _Basis:
 def _matrix_entries(E: Any, name: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Entries (rows, cols, vals) of one basis matrix, dense or scipy.sparse (may repeat)."""
     if scipy.sparse.issparse(E):
-        if E.shape != (n, n):
-            raise ShapeError(f"{name} must have shape ({n}, {n}), got {E.shape}")
-        coo = E.tocoo()
+        # scipy-stubs narrow issparse() to the attribute-less SparseABC, not to the sparse
+        # array or matrix (_spbase) it is; tocoo() exists on both
+        coo = E.tocoo()  # type: ignore[attr-defined]
+        if coo.shape != (n, n):
+            raise ShapeError(f"{name} must have shape ({n}, {n}), got {coo.shape}")
         v = np.asarray(coo.data)
         if np.iscomplexobj(v) or not np.issubdtype(v.dtype, np.number):
             raise InputError(f"{name} must be a real matrix, got dtype {v.dtype}")
@@ -344,7 +346,9 @@ def _norm_factors(
     return ((Minv, Minv, 1.0), (Minv, Kinv, 0.25), (Kinv, Kinv, 1.0))[kind]
 
 
-def _pair_terms(basis: _Basis, e: np.ndarray, f: np.ndarray, A: np.ndarray, B: np.ndarray):
+def _pair_terms(
+    basis: _Basis, e: np.ndarray, f: np.ndarray, A: np.ndarray, B: np.ndarray
+) -> np.ndarray:
     """Terms ``v_e v_f A[c_f, r_e] B[c_e, r_f]`` of ``tr(A E_j B E_l)`` for entry pairs (e, f).
 
     With ``E_j = sum_e v_e e_{r_e} e_{c_e}^T``:
@@ -368,7 +372,7 @@ def _gram_full(basis: _Basis, Minv: np.ndarray, Kinv: np.ndarray) -> list[np.nda
         S = scipy.sparse.csr_array(
             (np.ones(ent.size), (local, np.arange(ent.size))), shape=(params.size, ent.size)
         )
-        G = S @ (S @ H).T
+        G = np.asarray(S @ (S @ H).T)  # sparse @ dense is dense
         blocks.append(0.5 * (G + G.T))
     return blocks
 
@@ -447,7 +451,14 @@ def _mode_scales(lam: np.ndarray, phi: np.ndarray, m: np.ndarray, kd: np.ndarray
     return np.sqrt(m)[None, :] / dynamic / denom[:, None]
 
 
-def _residuals(M, C, K, lam, phi, scales) -> np.ndarray:
+def _residuals(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    lam: np.ndarray,
+    phi: np.ndarray,
+    scales: np.ndarray,
+) -> np.ndarray:
     """Scaled residual norms ``eps_i`` (Eqs. U1, U2) of a model for every mode, shape (k,)."""
     R = (M @ phi) * lam**2 + (C @ phi) * lam + K @ phi  # column i: Eq. (U1)
     return np.linalg.norm(R * scales.T, axis=0)
@@ -553,6 +564,8 @@ def _solve(
     whitened like A.
     """
     n_rows, n_p = A.shape
+    At: np.ndarray | scipy.sparse.csr_array  # A R^-1: dense (full Gram) or sparse (element)
+    whitened: tuple[np.ndarray, np.ndarray] | None = None  # (C whitened like A, d), if any
     if isinstance(gram, list):  # full Gram: dense whitening by the Cholesky factor
         R_blocks = []
         for k, G in enumerate(gram):
@@ -560,41 +573,43 @@ def _solve(
                 R_blocks.append(scipy.linalg.cholesky(weights[k] * G, lower=False))
         R = scipy.linalg.block_diag(*R_blocks)
         At = scipy.linalg.solve_triangular(R, A.toarray().T, trans="T").T  # A R^-1
-        Cw = None if constraints is None else scipy.linalg.solve_triangular(
-            R, constraints[0], trans="T"
-        )
+        if constraints is not None:
+            whitened = (scipy.linalg.solve_triangular(R, constraints[0], trans="T"),
+                        constraints[1])
         unwhiten = lambda x: scipy.linalg.solve_triangular(R, x)  # noqa: E731
         if solver == "auto":
             solver = "dense"
     else:
         s = np.sqrt(weights[basis.kind] * gram)
         At = A @ scipy.sparse.diags_array(1.0 / s)
-        Cw = None if constraints is None else constraints[0] / s[:, None]
+        if constraints is not None:
+            whitened = (constraints[0] / s[:, None], constraints[1])
         unwhiten = lambda x: x / s  # noqa: E731
         if solver == "auto":
             solver = "dense" if n_rows * n_p <= _AUTO_DENSE_ENTRIES else "sparse"
     if solver == "dense":
         _check_dense_size(n_rows + (n_p if method == "least-squares" else 0), n_p)
-        At = At.toarray() if scipy.sparse.issparse(At) else At
+        Ad = At.toarray() if isinstance(At, scipy.sparse.csr_array) else At
         if method == "exact":
-            x, _, rank, _ = scipy.linalg.lstsq(At, b, cond=rcond, lapack_driver="gelsd")
+            x, _, rank, _ = scipy.linalg.lstsq(Ad, b, cond=rcond, lapack_driver="gelsd")
             return _Solution(
                 unwhiten(x), "dense", True,
                 f"dense minimum-norm solution (SVD, numerical rank {rank} of {n_p})",
             )
         Q, Rq = scipy.linalg.qr(
-            np.vstack([At, math.sqrt(regularization) * np.eye(n_p)]), mode="economic"
+            np.vstack([Ad, math.sqrt(regularization) * np.eye(n_p)]), mode="economic"
         )
         x = scipy.linalg.solve_triangular(Rq, Q[:n_rows].T @ b)
-        if Cw is not None:
+        if whitened is not None:
+            Cw, d = whitened
             Z = scipy.linalg.solve_triangular(
                 Rq, scipy.linalg.solve_triangular(Rq, Cw, trans="T")
             )
-            x = _constrain(x, Z, Cw, constraints[1])
+            x = _constrain(x, Z, Cw, d)
         return _Solution(unwhiten(x), "dense", True, "dense penalized least squares (QR)")
-    At = scipy.sparse.csr_array(At)
+    As = scipy.sparse.csr_array(At)
     mu = 0.0 if method == "exact" else regularization
-    N = (At.T @ At).tocsc()
+    N = (As.T @ As).tocsc()
     # exact: iterated Tikhonov with a small shift (singular values of A below
     # sqrt(shift / max diag N) are treated as zero, as rcond does for the dense solver)
     cut = max(rcond, _SPARSE_MIN_RCOND)
@@ -605,21 +620,22 @@ def _solve(
     steps = 0
     while steps < _SPARSE_MAX_ITER:
         steps += 1
-        r = b - At @ x
-        g = At.T @ r - mu * x
+        r = b - As @ x
+        g = As.T @ r - mu * x
         dx = lu.solve(g)  # corrected seminormal step (A^T A + shift I)^-1 (A^T r - mu x)
         if mu == 0:
             # The same step written as A^T (A A^T + shift I)^-1 r = A^T (r - A dx) / shift: it
             # lies in the row space of A by construction, so rounding (amplified by
             # max(N) / shift in the solve) cannot enter the null space, and the limit is the
             # minimum-norm solution.
-            dx = At.T @ (r - At @ dx) / shift
+            dx = As.T @ (r - As @ dx) / shift
         x = x + dx
         if np.linalg.norm(dx) <= _SPARSE_TOL * np.linalg.norm(x):
             converged = True
             break
-    if Cw is not None and mu > 0:
-        x = _constrain(x, lu.solve(Cw), Cw, constraints[1])
+    if whitened is not None and mu > 0:
+        Cw, d = whitened
+        x = _constrain(x, lu.solve(Cw), Cw, d)
     message = (
         f"sparse normal equations (SuperLU), {steps} refinement step(s), "
         + ("converged" if converged else "not converged")
@@ -656,12 +672,12 @@ def _nearest_modes(
         w, V = scipy.linalg.eig(np.block([[Z, I], [-K, -C]]), np.block([[I, Z], [Z, M]]))
         idx = np.argmin(np.abs(w[None, :] - lam[:, None]), axis=1)
         return w[idx], V[:n, idx]
-    I = scipy.sparse.eye_array(n, format="csc")
-    Z = scipy.sparse.csc_array((n, n))
+    Is = scipy.sparse.eye_array(n, format="csc")
+    Zs = scipy.sparse.csc_array((n, n))
     A = scipy.sparse.block_array(
-        [[Z, I], [-scipy.sparse.csc_array(K), -scipy.sparse.csc_array(C)]], format="csc"
+        [[Zs, Is], [-scipy.sparse.csc_array(K), -scipy.sparse.csc_array(C)]], format="csc"
     ).astype(complex)
-    B = scipy.sparse.block_array([[I, Z], [Z, scipy.sparse.csc_array(M)]], format="csc")
+    B = scipy.sparse.block_array([[Is, Zs], [Zs, scipy.sparse.csc_array(M)]], format="csc")
     B = B.astype(complex)
     out_lam = np.empty(lam.size, dtype=complex)
     out_phi = np.empty((n, lam.size), dtype=complex)
