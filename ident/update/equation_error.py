@@ -138,6 +138,7 @@ with iterative refinement; minimum-norm and regularized solutions).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -922,10 +923,12 @@ def update_matrices(
         np.ones(k) if mode_weights is None else _check_weights(mode_weights, "mode_weights", k)
     )
     w_change = _check_weights(change_weights, "change_weights", 3)
+    # numbers.Real, not np.isscalar: a str or complex scalar is refused here too, not by a
+    # TypeError in the comparison
     for name, value in (("regularization", regularization), ("rcond", rcond)):
-        if not (np.isscalar(value) and np.isfinite(value) and value > 0):
+        if not (isinstance(value, numbers.Real) and np.isfinite(value) and value > 0):
             raise InputError(f"{name} must be a positive number, got {value!r}")
-    if not (np.isscalar(mac_threshold) and 0.0 <= mac_threshold <= 1.0):
+    if not (isinstance(mac_threshold, numbers.Real) and 0.0 <= mac_threshold <= 1.0):
         raise InputError(f"mac_threshold must be in [0, 1], got {mac_threshold!r}")
 
     if parametrization == "full":
