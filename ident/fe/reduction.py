@@ -87,9 +87,23 @@ class NormalModes:
         return self.omega / (2 * np.pi)
 
 
+_SPARSE = scipy.sparse.sparray | scipy.sparse.spmatrix
+
+
+def _mode_count(n_modes: int | None, n: int, *, required: bool) -> int:
+    """``n_modes`` checked against the model size ``n`` (all modes if None and not required)."""
+    if n_modes is None:
+        if required:
+            raise InputError("n_modes is required for sparse matrices")
+        n_modes = n
+    if not 1 <= n_modes <= n:
+        raise InputError(f"n_modes must be in 1..{n}, got {n_modes}")
+    return n_modes
+
+
 def normal_modes(
-    M: np.ndarray | scipy.sparse.sparray,
-    K: np.ndarray | scipy.sparse.sparray,
+    M: np.ndarray | scipy.sparse.sparray | scipy.sparse.spmatrix,
+    K: np.ndarray | scipy.sparse.sparray | scipy.sparse.spmatrix,
     *,
     n_modes: int | None = None,
     sigma: float = 0.0,
@@ -112,24 +126,22 @@ def normal_modes(
     -------
     NormalModes
     """
-    n = M.shape[0]
-    if n_modes is None:
-        if scipy.sparse.issparse(M):
-            raise InputError("n_modes is required for sparse matrices")
-        n_modes = n
-    if not 1 <= n_modes <= n:
-        raise InputError(f"n_modes must be in 1..{n}, got {n_modes}")
-    if scipy.sparse.issparse(M) or scipy.sparse.issparse(K):
-        if n_modes >= n - 1:
-            raise InputError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
+    # every scipy.sparse array or matrix is one of _SPARSE; unlike issparse() (typed as
+    # narrowing to an attribute-less ABC), isinstance tells the type checker what each branch has
+    if isinstance(M, _SPARSE) or isinstance(K, _SPARSE):
         Ms = scipy.sparse.csc_array(M)
         Ks = scipy.sparse.csc_array(K)
+        n = Ms.shape[0]
+        n_modes = _mode_count(n_modes, n, required=isinstance(M, _SPARSE))
+        if n_modes >= n - 1:
+            raise InputError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
         lam, phi = scipy.sparse.linalg.eigsh(Ks, k=n_modes, M=Ms, sigma=sigma, which="LM")
         order = np.argsort(lam)
         lam, phi = lam[order], phi[:, order]
         # eigsh returns M-orthonormal vectors already; normalize again against round-off
         phi = phi / np.sqrt(np.einsum("ik,ik->k", phi, Ms @ phi))
     else:
+        n_modes = _mode_count(n_modes, M.shape[0], required=False)
         lam, phi = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
     return NormalModes(omega=np.sqrt(np.clip(lam, 0.0, None)), phi=phi, lam=lam)
 
@@ -167,7 +179,15 @@ class ReducedModel:
     recovery: np.ndarray
 
 
-def _inputs(M, C, K, K_s, K_D, retained, recovery):
+def _inputs(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    K_s: np.ndarray,
+    K_D: np.ndarray,
+    retained: Sequence[int] | np.ndarray,
+    recovery: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     M = check_symmetric(as_float_array(M, "M", ndim=2), "M")
     n = M.shape[0]
     C = check_symmetric(as_float_array(C, "C", shape=(n, n)), "C")
@@ -185,8 +205,18 @@ def _inputs(M, C, K, K_s, K_D, retained, recovery):
     return M, C, K, K_s, K_D, idx.astype(np.intp), R
 
 
-def _congruence(method, idx, T, M, C, K, K_s, K_D, R) -> ReducedModel:
-    def sym(A):
+def _congruence(
+    method: str,
+    idx: np.ndarray,
+    T: np.ndarray,
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    K_s: np.ndarray,
+    K_D: np.ndarray,
+    R: np.ndarray,
+) -> ReducedModel:
+    def sym(A: np.ndarray) -> np.ndarray:
         B = T.T @ A @ T
         return 0.5 * (B + B.T)
 
