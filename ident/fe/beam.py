@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, overload
 
 import numpy as np
 import pandas as pd
@@ -183,7 +183,7 @@ class PatchPlacement:
         _read_only(self)
 
 
-def _read_only(obj) -> None:
+def _read_only(obj: object) -> None:
     """Make the ndarray fields of a frozen result read-only (they are shared, never copied)."""
     for value in vars(obj).values():
         if isinstance(value, np.ndarray):
@@ -277,13 +277,42 @@ class BeamFE:
         """Positions of the free translations among the free DOFs."""
         return np.flatnonzero(self.free_dofs % 2 == 0)
 
+    @overload
+    def assemble(
+        self,
+        *,
+        sparse: Literal[False] = False,
+        stiffness_scale: np.ndarray | None = None,
+        mass_scale: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @overload
+    def assemble(
+        self,
+        *,
+        sparse: Literal[True],
+        stiffness_scale: np.ndarray | None = None,
+        mass_scale: np.ndarray | None = None,
+    ) -> tuple[scipy.sparse.csr_array, scipy.sparse.csr_array]: ...
+
+    @overload
+    def assemble(
+        self,
+        *,
+        sparse: bool,
+        stiffness_scale: np.ndarray | None = None,
+        mass_scale: np.ndarray | None = None,
+    ) -> (
+        tuple[np.ndarray, np.ndarray] | tuple[scipy.sparse.csr_array, scipy.sparse.csr_array]
+    ): ...
+
     def assemble(
         self,
         *,
         sparse: bool = False,
         stiffness_scale: np.ndarray | None = None,
         mass_scale: np.ndarray | None = None,
-    ) -> tuple[np.ndarray | scipy.sparse.csr_array, np.ndarray | scipy.sparse.csr_array]:
+    ) -> tuple[np.ndarray, np.ndarray] | tuple[scipy.sparse.csr_array, scipy.sparse.csr_array]:
         """Assemble the global mass and stiffness matrices on the free DOFs.
 
         Parameters
@@ -324,7 +353,9 @@ class BeamFE:
         np.add.at(K, (r, c), k_data)
         return M, K
 
-    def global_element_matrices(self, kind: Literal["mass", "stiffness"]) -> list:
+    def global_element_matrices(
+        self, kind: Literal["mass", "stiffness"]
+    ) -> list[scipy.sparse.csr_array]:
         """Each element's matrix placed on the free DOFs (for element-level updating).
 
         Parameters
@@ -417,25 +448,34 @@ def build_fe(description: BeamDescription) -> BeamFE:
     free_index[free] = np.arange(free.size)
     labels = tuple(f"{'w' if k % 2 == 0 else 'theta'}_{k // 2}" for k in free)
 
-    placements, sensor_spans, actuator_spans = [], [], []
-    for p, (a, b) in zip(d.patches, nodes_of, strict=True):
+    placements = []
+    sensor_spans: list[list[tuple[int, int, float]]] = []
+    actuator_spans: list[list[tuple[int, int, float]]] = []
+    for j, (p, (a, b)) in enumerate(zip(d.patches, nodes_of, strict=True)):
         els = np.arange(a, b)
         h_s, h_a = lever[p.surface][els], lever[p.actuator_surface][els]
         s_sign = (1 if p.surface == "top" else -1) * p.polarity
         a_sign = (1 if p.actuator_surface == "top" else -1) * p.polarity
         k_s = k_d = None
         if p.has_sensor:
+            r_f = p.feedback_resistance
+            if r_f is None:  # the description reader requires it; a Patch made in code may not
+                raise d.error(f"patches[{j}].feedback_resistance",
+                              f"the {p.role} {p.name!r} needs the feedback resistance R_f of "
+                              "its sensor amplifier")
             k_s = np.array([sensor_constant(
-                p.material, width=p.width, lever_arm=h, feedback_resistance=p.feedback_resistance
+                p.material, width=p.width, lever_arm=h, feedback_resistance=r_f
             ) for h in h_s])
             sensor_spans.append([
-                (2 * e + 1, 2 * e + 3, s_sign * k) for e, k in zip(els, k_s, strict=True)
+                (2 * int(e) + 1, 2 * int(e) + 3, s_sign * float(k))
+                for e, k in zip(els, k_s, strict=True)
             ])
         if p.has_actuator:
             k_d = np.array([actuator_constant(p.material, width=p.width, lever_arm=h)
                             for h in h_a])
             actuator_spans.append([
-                (2 * e + 1, 2 * e + 3, a_sign * k) for e, k in zip(els, k_d, strict=True)
+                (2 * int(e) + 1, 2 * int(e) + 3, a_sign * float(k))
+                for e, k in zip(els, k_d, strict=True)
             ])
         placements.append(PatchPlacement(
             patch=p, node_a=a, node_b=b, elements=els, sensor_lever_arm=h_s,
@@ -489,7 +529,7 @@ def build_fe(description: BeamDescription) -> BeamFE:
     )
 
 
-def _channel(patch, role: str) -> str:
+def _channel(patch: Patch, role: str) -> str:
     """Channel label of a patch's sensor or actuator: the patch name, suffixed for a pair.
 
     A collocated pair is one patch name with two channels; they need distinct labels (a test
