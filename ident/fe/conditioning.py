@@ -33,6 +33,7 @@ Substituting ``q''`` into the filter equation gives the first-order system with 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -128,16 +129,19 @@ def conditioned_system(
     B = np.vstack([np.zeros((n, m)), B_s[n:], np.zeros((k, m)), W @ B_s[n:]])
     C_y = np.hstack([np.zeros((r, n)), model.K_s, np.zeros((r, 2 * k))])
     C_d = np.hstack([np.zeros((m, 2 * n)), P, np.zeros((m, k))])
+    dof_labels = model.dof_labels
+    if dof_labels is None:  # StructuralModel fills in default labels on construction
+        raise TypeError("model.dof_labels is None: not a StructuralModel as constructed")
     labels = (
-        *model.dof_labels,
-        *(f"d/dt {q}" for q in model.dof_labels),
+        *dof_labels,
+        *(f"d/dt {q}" for q in dof_labels),
         *(f"v_d{j + 1}" for j in range(k)),
         *(f"d/dt v_d{j + 1}" for j in range(k)),
     )
     return ConditionedSystem(A=A, B=B, C_y=C_y, C_d=C_d, state_labels=labels)
 
 
-def _routing(value, name: str, k: int, size: int) -> np.ndarray:
+def _routing(value: Any, name: str, k: int, size: int) -> np.ndarray:
     if value is None:
         if k > size:
             raise InputError(

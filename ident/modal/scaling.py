@@ -34,6 +34,7 @@ D. J. Ewins, *Modal Testing: Theory, Practice and Application*, 2nd ed., Researc
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,30 +69,38 @@ class ModalScaling:
     table: pd.DataFrame
 
 
-def _output_rows(model: StructuralModel, labels) -> np.ndarray:
+def _output_rows(model: StructuralModel, labels: Sequence[str]) -> np.ndarray:
     """Output matrix (l, 2n) of velocity outputs at recovery DOFs and sensors, by label."""
     n = model.n_dof
+    T, recovery_labels, sensor_labels = model.recovery, model.recovery_labels, model.sensor_labels
+    if T is None or recovery_labels is None or sensor_labels is None:
+        # StructuralModel fills in the identity recovery and default labels on construction
+        raise TypeError("model has no recovery matrix or labels: not a StructuralModel as "
+                        "constructed")
     rows = []
     for label in labels:
-        if label in model.recovery_labels:
-            t = model.recovery[model.recovery_labels.index(label)]
-        elif label in model.sensor_labels:
-            t = model.K_s[model.sensor_labels.index(label)]
+        if label in recovery_labels:
+            t = T[recovery_labels.index(label)]
+        elif label in sensor_labels:
+            t = model.K_s[sensor_labels.index(label)]
         else:
             raise InputError(f"measured DOF {label!r} is not a recovery DOF or sensor of the model")
         rows.append(np.concatenate([np.zeros(n), t]))
     return np.asarray(rows)
 
 
-def _input_columns(model: StructuralModel, labels, B: np.ndarray) -> np.ndarray:
+def _input_columns(model: StructuralModel, labels: Sequence[str], B: np.ndarray) -> np.ndarray:
+    actuators = model.actuator_labels
+    if actuators is None:  # StructuralModel fills in default labels on construction
+        raise TypeError("model.actuator_labels is None: not a StructuralModel as constructed")
     cols = []
     for label in labels:
-        if label not in model.actuator_labels:
+        if label not in actuators:
             raise InputError(
-                f"reference {label!r} is not an actuator of the model {model.actuator_labels}: "
+                f"reference {label!r} is not an actuator of the model {actuators}: "
                 "only actuator-driven residues can scale the model's input matrix"
             )
-        cols.append(B[:, model.actuator_labels.index(label)])
+        cols.append(B[:, actuators.index(label)])
     return np.asarray(cols).T
 
 
@@ -115,6 +124,10 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
     """
     if modes.L is None:
         raise InputError("the measured modes carry no participation factors L (residues)")
+    if modes.dof_labels is None or modes.input_labels is None:
+        # ModalResult fills in default labels on construction
+        raise TypeError("modes.dof_labels or input_labels is None: not a ModalResult as "
+                        "constructed")
     A, B, _ = model.state_space()
     C_out = _output_rows(model, modes.dof_labels)
     B_in = _input_columns(model, modes.input_labels, B)
@@ -123,7 +136,7 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
     w2, Phi = scipy.linalg.eigh(model.K, model.M)  # mass-normalized undamped modes
     omega = np.sqrt(np.abs(w2))
     s = np.ones(model.n_dof)
-    rows = []
+    rows: list[dict[str, float]] = []
     for r, lam_m in enumerate(modes.lam):
         k = int(np.argmin(np.abs(lam - lam_m)))
         R_model = np.outer(C_out @ V[:, k], W[k] @ B_in)  # residue of mode k at (outputs, refs)
@@ -141,8 +154,8 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
                 f" and {abs(lam_m) / (2 * np.pi):.4g} Hz pair with the same model mode {j + 1}"
             )
         s[j] = float(np.vdot(R_model, R_model).real) / proj
-        before = np.linalg.norm(R_model - R_meas) / np.linalg.norm(R_meas)
-        after = np.linalg.norm(R_model / s[j] - R_meas) / np.linalg.norm(R_meas)
+        before = float(np.linalg.norm(R_model - R_meas) / np.linalg.norm(R_meas))
+        after = float(np.linalg.norm(R_model / s[j] - R_meas) / np.linalg.norm(R_meas))
         rows.append({"f [Hz]": abs(lam_m) / (2 * np.pi), "model mode": j + 1,
                      "s [-]": s[j], "residue misfit before [-]": before,
                      "residue misfit after [-]": after})

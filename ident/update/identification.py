@@ -29,7 +29,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -102,11 +102,14 @@ def _to_si_rates(modes: ModalResult, out_units: Sequence[str],
     acceleration shape ``lam`` times it; the residues scale the same way, so mixed channels and
     the modal scaling to the residues stay consistent.
     """
+    dof_labels = modes.dof_labels
+    if dof_labels is None:  # ModalResult fills in default labels on construction
+        raise TypeError("modes.dof_labels is None: not a ModalResult as constructed")
     factor = np.ones((modes.phi.shape[0], modes.lam.size), dtype=complex)
     for i, unit in enumerate(out_units):
         if unit not in _RESPONSE_UNITS:
             raise InputError(
-                f"{source}: response {modes.dof_labels[i]!r} is in {unit!r}; the identification "
+                f"{source}: response {dof_labels[i]!r} is in {unit!r}; the identification "
                 f"takes {', '.join(_RESPONSE_UNITS)}"
             )
         si, power = _RESPONSE_UNITS[unit]
@@ -146,8 +149,9 @@ def _merge(parts: Sequence[ModalResult]) -> ModalResult:
     quality = {k: np.concatenate([np.asarray(p.quality[k]) for p in parts])[order]
                for k in parts[0].quality if all(k in p.quality for p in parts)}
     L = None
-    if all(p.L is not None for p in parts):
-        L = np.vstack([p.L for p in parts])[order]
+    Ls = [p.L for p in parts if p.L is not None]
+    if len(Ls) == len(parts):
+        L = np.vstack(Ls)[order]
     return ModalResult(
         lam=lam[order], phi=phi[:, order], dof_labels=parts[0].dof_labels, L=L,
         input_labels=parts[0].input_labels, quality=quality, method=parts[0].method,
@@ -164,12 +168,12 @@ def identify(
     fmin: float | None = None,
     fmax: float | None = None,
     max_order: int = 60,
-    reduction: str = "guyan",
-    method: str = "exact",
-    shapes: str = "real",
+    reduction: Literal["guyan", "serep", "none"] = "guyan",
+    method: Literal["exact", "least-squares"] = "exact",
+    shapes: Literal["real", "complex"] = "real",
     regularization: float = 1e-5,
     mac_threshold: float = 0.8,
-    scale: str = "residues",
+    scale: Literal["residues", "none"] = "residues",
     response_dofs: Sequence[str] | None = None,
     sensors: bool = False,
 ) -> Identification:
@@ -221,7 +225,10 @@ def identify(
     check_choice(scale, "scale", ("residues", "none"))
     rec_path, beam_path = Path(recording), Path(beam)
     a_priori = build_model(load_description(beam_path), reduction=reduction)
-    known = set(a_priori.recovery_labels) | (set(a_priori.sensor_labels) if sensors else set())
+    recovery_labels, sensor_labels = a_priori.recovery_labels, a_priori.sensor_labels
+    if recovery_labels is None or sensor_labels is None:  # filled in on construction
+        raise TypeError("the a-priori model has no labels: not a StructuralModel as constructed")
+    known = set(recovery_labels) | (set(sensor_labels) if sensors else set())
     with Recording(rec_path) as rec:
         setup = rec.setup
         g = rec.group(group)
@@ -230,7 +237,7 @@ def identify(
         use = [c for c, d in zip(responses, dofs, strict=True)
                if d in known and (response_dofs is None or d in response_dofs)]
         if len(use) < a_priori.n_dof:
-            everything = set(a_priori.recovery_labels) | set(a_priori.sensor_labels)
+            everything = set(recovery_labels) | set(sensor_labels)
             raise InputError(
                 f"{rec_path.name}: its response DOFs match only {len(use)} measured DOFs of the "
                 f"beam description {beam_path.name} (not in it: "
@@ -243,6 +250,8 @@ def identify(
     _check_bands(spans)
     modes = _merge([extract_modes(frf, fmin=lo, fmax=hi, max_order=max_order)
                     for lo, hi in spans])
+    if frf.output_units is None or frf.input_units is None:  # FRFData fills in "" units
+        raise TypeError("the FRFs carry no units: not an FRFData as constructed")
     modes = _to_si_rates(modes, frf.output_units, frf.input_units, rec_path.name)
     if modes.lam.size == 0:
         raise InputError(f"{rec_path.name}: no physical modes found in {spans} Hz")
