@@ -37,6 +37,7 @@ import numpy as np
 from design.solvers.output_feedback import METHODS, off_diagonal_penalty
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256
+from ident.foundation.resources import data_path
 
 __all__ = [
     "DesignCase",
@@ -123,7 +124,7 @@ class ResolvedCase:
 
 def default_design_file() -> Path:
     """``data/design/paper_cases.toml``: the paper's three Q cases (Table 3), R = X0 = I."""
-    return Path(__file__).resolve().parents[2] / "data" / "design" / "paper_cases.toml"
+    return data_path("design", "paper_cases.toml")
 
 
 def load_design_file(path: str | os.PathLike[str]) -> DesignFile:

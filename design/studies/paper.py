@@ -18,6 +18,7 @@ import pandas as pd
 
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256
+from ident.foundation.resources import data_path
 
 __all__ = ["PaperExample", "default_data_dir", "load_paper_example", "printed_unit"]
 
@@ -70,8 +71,8 @@ class PaperExample:
 
 
 def default_data_dir() -> Path:
-    """``data/paper`` of the source tree (the project is installed in editable mode)."""
-    return Path(__file__).resolve().parents[2] / "data" / "paper"
+    """The shipped ``data/paper`` folder (:func:`ident.foundation.resources.data_path`)."""
+    return data_path("paper")
 
 
 def _gains(df: pd.DataFrame) -> dict[str, np.ndarray]:

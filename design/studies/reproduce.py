@@ -44,6 +44,7 @@ from ident.fe.model import StructuralModel
 from ident.foundation.atomic import atomic_write_files
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
+from ident.foundation.resources import data_path
 
 __all__ = [
     "ReproduceResult",
@@ -75,8 +76,8 @@ class ReproduceResult:
 
 
 def default_beam_description() -> Path:
-    """``data/beam/paper_beam.toml`` of the source tree: the paper's test beam."""
-    return Path(__file__).resolve().parents[2] / "data" / "beam" / "paper_beam.toml"
+    """The shipped ``data/beam/paper_beam.toml``: the paper's test beam."""
+    return data_path("beam", "paper_beam.toml")
 
 
 def paper_initial_state(example: PaperExample, beam: StructuralModel | None) -> tuple:
