@@ -15,8 +15,8 @@ with ``A - BGC`` stable. With the multiplier ``L``,
     (A - BGC) L + L (A - BGC)^T + X_0 = 0                                          \\quad (56a)
 
 the gradient is ``dJ/dG = 2 (R G C - B^T K) L C^T + dgamma/dG``, and its zero is the stationarity
-condition of Eq. (56c) (ERRATA: ``G = R^-1 [B^T K L C^T - gamma_G/2] (C L C^T)^-1``; the printed
-Eq. (55) term ``C^T G R G C`` is ``C^T G^T R G C``).
+condition of Eq. (56c) (data/paper/ERRATA.md: ``G = R^-1 [B^T K L C^T - gamma_G/2] (C L C^T)^-1``;
+the printed Eq. (55) term ``C^T G R G C`` is ``C^T G^T R G C``).
 
 Two methods:
 

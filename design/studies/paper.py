@@ -1,7 +1,8 @@
 """The paper's example (Tables 1-7) read from the plain files in ``data/paper``.
 
 See ``data/paper/README.md`` for where each number comes from and which entries are corrected
-(ERRATA.md). Printed values of Tables 6 and 7 are kept as text so their printed digits are known.
+(data/paper/ERRATA.md). Printed values of Tables 6 and 7 are kept as text so their printed digits
+are known.
 """
 
 from __future__ import annotations

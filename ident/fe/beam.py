@@ -2,7 +2,7 @@
 
 Hermite cubic Euler-Bernoulli elements with DOFs ``(w_{i-1}, theta_{i-1}, w_i, theta_i)``
 (Eq. 18), ``theta = w'`` (Eq. 21), and the consistent mass matrix. The paper's print of the
-element stiffness (Eq. 19) is garbled (see ERRATA.md); the standard matrices used here are
+element stiffness (Eq. 19) is garbled (data/paper/ERRATA.md); the standard matrices used here are
 
 .. math::
 

@@ -2,7 +2,7 @@
 
 Each filter k reads one sensor voltage ``v_s`` and drives one actuator with ``v_d``, a band-pass
 of centre frequency ``omega_f``, bandwidth parameter ``Q`` and gain ``G`` (Eq. 29, corrected in
-ERRATA.md):
+data/paper/ERRATA.md):
 
 .. math::
 
@@ -77,7 +77,7 @@ def conditioned_system(
     sensors: np.ndarray | None = None,
     actuators: np.ndarray | None = None,
 ) -> ConditionedSystem:
-    """Couple a structural model with k band-pass filters (Eqs. 29-38, ERRATA on Eq. 29).
+    """Couple a structural model with k band-pass filters (Eqs. 29-38; data/paper/ERRATA.md).
 
     Parameters
     ----------

@@ -186,7 +186,7 @@ class StructuralModel:
         A : (2n, 2n) ndarray
             ``[[0, I], [-M^-1 K, -M^-1 C]]`` (Eq. 50).
         B : (2n, m) ndarray
-            ``[[0], [-M^-1 K_D]]`` (Eq. 51; ERRATA: "K_D r" is K_D).
+            ``[[0], [-M^-1 K_D]]`` (Eq. 51; data/paper/ERRATA.md: "K_D r" is K_D).
         C : (r, 2n) ndarray
             ``[0, K_s]`` (Eq. 52).
         """

@@ -58,9 +58,9 @@ def test_table4_from_zero_gain(case):
     res = optimal_output_feedback(EX.A, EX.B, EX.C, Q, R, X0)
     assert res.converged, res.message
     assert np.array_equal(res.G0, np.zeros((2, 2)))  # A is stable: G0 = 0
-    # The printed gain is near, not at, the minimum (ERRATA.md): J no larger than J(printed).
+    # The printed gain is near, not at, the minimum (data/paper/ERRATA.md): J no larger than at
+    # the printed gain, and elements of the minimizer differ from the printed ones by up to 15 %.
     assert res.J <= J_printed
-    # ERRATA.md: elements of the minimizer differ from the printed ones by up to about 15 %.
     assert np.all(np.abs(res.G - printed) <= 0.20 * np.abs(printed))
     # Invariants: J = tr(K X0) (no penalty), Lyapunov residuals at rounding level, stability.
     assert res.J == pytest.approx(np.trace(res.K @ X0), rel=1e-12)

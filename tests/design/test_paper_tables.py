@@ -1,4 +1,5 @@
-"""Tables 6 and 7 from the data files (corrected per ERRATA.md) against the printed values."""
+"""Tables 6 and 7 from the data files (corrected per data/paper/ERRATA.md) against the printed
+values."""
 
 from __future__ import annotations
 
@@ -69,7 +70,8 @@ def test_printed_unit():
 
 
 def test_printed_gain_Gc_needs_the_correction():
-    """ERRATA.md: the printed G(c)(2,2) = 1.0741e-4 makes A - BGC unstable; 1.0741e-3 does not."""
+    """data/paper/ERRATA.md: the printed G(c)(2,2) = 1.0741e-4 makes A - BGC unstable; 1.0741e-3
+    does not."""
     G = EX.table4["c"].copy()
     assert np.max(np.linalg.eigvals(EX.A - EX.B @ G @ EX.C).real) < 0
     G[1, 1] = 1.0741e-4

@@ -20,7 +20,8 @@ from ident.virtual_test import TestSystem, simulate_test
 
 @pytest.fixture(scope="module")
 def paper_system(data_dir) -> TestSystem:
-    """Table 2 (corrected, ERRATA.md): inputs a1, a2 (V); outputs s1, s2 (V) and q1..q5 rates."""
+    """Table 2 (corrected, data/paper/ERRATA.md): inputs a1, a2 (V); outputs s1, s2 (V) and q1..q5
+    rates."""
     A, B, C = (np.loadtxt(data_dir / "paper" / f"table2_{k}.csv", delimiter=",")
                for k in "ABC")
     return TestSystem.from_state_space(A, B, C, rate_outputs=True, source="Table 2")
