@@ -28,7 +28,7 @@ from ident.foundation.provenance import file_sha256
 REPO = Path(__file__).resolve().parents[1]
 _TOP_LEVEL_SKIP = {".git", ".venv", "build", "dist", "out", "out-paper"}
 _SKIP = {"__pycache__", ".pytest_cache", ".ruff_cache", ".mypy_cache"}
-TIMEOUT = 600  # s, per command; the whole test takes about half a minute
+TIMEOUT = 600  # s, per command; the whole test takes 40-60 s
 
 
 def _ignore(folder: str, names: list[str]) -> set[str]:
