@@ -1,7 +1,8 @@
 """The paper's example (Tables 1-7) read from the plain files in ``data/paper``.
 
 See ``data/paper/README.md`` for where each number comes from and which entries are corrected
-(ERRATA.md). Printed values of Tables 6 and 7 are kept as text so their printed digits are known.
+(data/paper/ERRATA.md). Printed values of Tables 6 and 7 are kept as text so their printed digits
+are known.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pandas as pd
 
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256
+from ident.foundation.resources import data_path
 
 __all__ = ["PaperExample", "default_data_dir", "load_paper_example", "printed_unit"]
 
@@ -70,8 +72,8 @@ class PaperExample:
 
 
 def default_data_dir() -> Path:
-    """``data/paper`` of the source tree (the project is installed in editable mode)."""
-    return Path(__file__).resolve().parents[2] / "data" / "paper"
+    """The shipped ``data/paper`` folder (:func:`ident.foundation.resources.data_path`)."""
+    return data_path("paper")
 
 
 def _gains(df: pd.DataFrame) -> dict[str, np.ndarray]:
