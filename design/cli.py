@@ -206,7 +206,6 @@ def _spillover(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from design.analysis.plots import figure_png
     from design.analysis.tables import render_table
     from design.compensators.spillover import full_beam_model, spillover, spillover_table
     from design.solvers.output_feedback import optimal_output_feedback
@@ -215,6 +214,7 @@ def _spillover(args: argparse.Namespace) -> int:
     from ident.fe.description import load_description
     from ident.fe.model import StructuralModel
     from ident.foundation.atomic import atomic_write_files
+    from ident.foundation.figures import axes, figure_png
     from ident.foundation.provenance import file_sha256, package_version
 
     model = StructuralModel.load(args.model)
@@ -238,7 +238,8 @@ def _spillover(args: argparse.Namespace) -> int:
     result = spillover(model, full, res.G)
     table = spillover_table(result)
     csv_text, md_text = render_table(table, title=f"Spillover of {case.name}")
-    fig = plot_spillover(result)[0].figure
+    ax = axes(None, figsize=(7.0, 3.6))
+    plot_spillover(result, ax=ax)
     record = {"producer": "piezo spillover", "version": package_version(),
               "model": model.provenance_dict(), "case": case.name,
               "beam": {"path": args.beam.name, "sha256": file_sha256(args.beam)},
@@ -247,7 +248,7 @@ def _spillover(args: argparse.Namespace) -> int:
               "G [V/V]": res.G.tolist()}
     written = atomic_write_files(args.out, {
         "spillover.csv": csv_text.encode(), "spillover.md": md_text.encode(),
-        "spillover.png": figure_png(fig),
+        "spillover.png": figure_png(ax),
         "spillover.json": (json.dumps(record, indent=2, sort_keys=True) + "\n").encode(),
     })
     print(f"{case.name} on the {args.elements}-element model: "
@@ -424,11 +425,9 @@ def _validate(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
-    from matplotlib.figure import Figure
 
     from design.analysis.innovations import innovations_from_recording, virtual_sensing_table
     from design.analysis.plots import (
-        figure_png,
         plot_innovation_autocorrelation,
         plot_nis,
         plot_virtual_sensing,
@@ -436,6 +435,7 @@ def _validate(args: argparse.Namespace) -> int:
     from design.analysis.tables import innovations_table, nis_blocks_table, render_table
     from ident.fe.model import StructuralModel
     from ident.foundation.atomic import atomic_write_files
+    from ident.foundation.figures import axes, figure_png, new_figure
     from ident.foundation.provenance import provenance_record
 
     model = StructuralModel.load(args.model)
@@ -471,12 +471,14 @@ def _validate(args: argparse.Namespace) -> int:
         files["virtual_sensing.csv"], files["virtual_sensing.md"] = (csv_text.encode(),
                                                                      md_text.encode())
         tables["virtual sensing"] = vs
-    ax = plot_innovation_autocorrelation(result.whiteness)[0].axes
-    files["autocorrelation.png"] = figure_png(ax.figure)
-    ax = plot_nis(nis_blocks_table(result), result.nis_test)[0].axes
-    files["nis.png"] = figure_png(ax.figure)
+    ax = axes(None, figsize=(7.0, 3.2))
+    plot_innovation_autocorrelation(result.whiteness, ax=ax)
+    files["autocorrelation.png"] = figure_png(ax)
+    ax = axes(None, figsize=(7.0, 3.2))
+    plot_nis(nis_blocks_table(result), result.nis_test, ax=ax)
+    files["nis.png"] = figure_png(ax)
     if measured:
-        fig = Figure(figsize=(7.0, 2.6 * len(measured) + 0.6), layout="constrained")
+        fig = new_figure((7.0, 2.6 * len(measured) + 0.6))
         for i, ax in enumerate(fig.subplots(len(measured), 1, squeeze=False)[:, 0]):
             plot_virtual_sensing(result, zm, output=i, segment=0, duration=0.1,
                                  unit=units[result.z_labels[i]], ax=ax)

@@ -316,15 +316,14 @@ def _cmd_frf(args: argparse.Namespace) -> int:
           f"{frf.f.size} lines to {frf.f[-1]:g} Hz, {frf.n_averages} averages ({window}); "
           f"stored in {out}")
     if args.plot:
-        from matplotlib.figure import Figure
+        from ident.foundation.figures import figure_png, new_figure
+        from ident.modal.plots import plot_coherence, plot_frf
 
-        from ident.modal.plots import plot_coherence, plot_frf, save_figure
-
-        fig = Figure(figsize=(7, 6), layout="constrained")
+        fig = new_figure((7.0, 6.0))
         ax1, ax2 = fig.subplots(2, 1, sharex=True)
         plot_frf(frf, ax=ax1)
         plot_coherence(frf, ax=ax2)
-        save_figure(fig, args.plot)
+        figure_png(fig, args.plot)
     return 0
 
 
@@ -355,13 +354,12 @@ def _cmd_modes(args: argparse.Namespace) -> int:
                                output=args.into)
         print(f"stored as /modes/{args.name or args.method} in {out}")
     if args.plot:
-        from matplotlib.figure import Figure
+        from ident.foundation.figures import figure_png, new_figure
+        from ident.modal.plots import plot_stabilization
 
-        from ident.modal.plots import plot_stabilization, save_figure
-
-        fig = Figure(figsize=(8, 5), layout="constrained")
+        fig = new_figure((8.0, 5.0))
         plot_stabilization(res.stabilization, frf=frf, modes=res, ax=fig.add_subplot())
-        save_figure(fig, args.plot)
+        figure_png(fig, args.plot)
     return 0
 
 

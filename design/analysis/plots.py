@@ -5,44 +5,36 @@ Every function takes ``ax=None`` (a new figure is made) and returns what it drew
 
 from __future__ import annotations
 
-import io
-import os
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import pandas as pd
-from matplotlib.axes import Axes
-from matplotlib.container import BarContainer
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 
 from design.analysis.simulation import TimeResponse
-from ident.foundation.atomic import atomic_write_bytes
 from ident.foundation.errors import InputError
+from ident.foundation.figures import axes
 from ident.foundation.validation import check_choice
 
 if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.container import BarContainer
+    from matplotlib.lines import Line2D
+
     from design.analysis.innovations import InnovationsResult, NISTest, WhitenessTest
 
 __all__ = [
-    "figure_png",
     "plot_damping",
     "plot_innovation_autocorrelation",
     "plot_nis",
     "plot_response",
     "plot_virtual_sensing",
-    "save_figure",
 ]
 
 _QUANTITIES = ("z", "y", "u")
 _YLABEL = {"z": "{label}", "y": "sensor output {label} [V]", "u": "actuator input {label} [V]"}
 
 
-def _axes(ax: Axes | None) -> Axes:
-    if ax is not None:
-        return ax
-    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
-    return fig.add_subplot()
+_FIGSIZE = (7.0, 3.2)
 
 
 def plot_response(
@@ -78,7 +70,7 @@ def plot_response(
         raise InputError(
             f"channel must be in [0, {data.shape[1]}) for quantity {quantity!r}, got {channel}"
         )
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     (line,) = ax.plot(response.t * 1e3, data[:, channel], label=label, **line_kwargs)
     name = response.z_labels[channel] if quantity == "z" else str(channel + 1)
     ax.set_xlabel("time [ms]")
@@ -100,7 +92,7 @@ def plot_damping(table: pd.DataFrame, *, ax: Axes | None = None) -> list[BarCont
     -------
     list of matplotlib.container.BarContainer
     """
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     cases = list(dict.fromkeys(table.columns.get_level_values(0)))
     width = 0.8 / max(len(cases), 1)
     modes = np.arange(len(table))
@@ -117,18 +109,6 @@ def plot_damping(table: pd.DataFrame, *, ax: Axes | None = None) -> list[BarCont
     ax.legend()
     ax.grid(True, axis="y", alpha=0.3)
     return bars
-
-
-def figure_png(fig: Figure, *, dpi: int = 150) -> bytes:
-    """``fig`` rendered as PNG bytes."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
-
-
-def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> None:
-    """Save ``fig`` as PNG (atomically: rendered in memory, then renamed into place)."""
-    atomic_write_bytes(path, figure_png(fig, dpi=dpi))
 
 
 def plot_innovation_autocorrelation(
@@ -149,7 +129,7 @@ def plot_innovation_autocorrelation(
     """
     from design.analysis.innovations import format_p_value
 
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     lags = np.arange(1, whiteness.lags + 1)
     rho = np.asarray(whiteness.autocorrelation)
     ax.vlines(lags, 0.0, rho, color="tab:blue", lw=1)
@@ -189,7 +169,7 @@ def plot_nis(table: pd.DataFrame, nis: NISTest, *, ax: Axes | None = None) -> li
     for col in ("segment", "t [s]", "NIS mean [-]", "NIS low [-]", "NIS high [-]"):
         if col not in table.columns:
             raise InputError(f"the table has no column {col!r} (from nis_blocks_table)")
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     lines = []
     for k, (_, part) in enumerate(table.groupby("segment", sort=True)):
         t = part["t [s]"].to_numpy(float)
@@ -252,7 +232,7 @@ def plot_virtual_sensing(
         raise InputError(f"segment must be in [0, {len(result.segments)}), got {segment}")
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     a, b = result.segments[segment]
     if duration is not None:
         b = min(b, a + max(2, round(duration / result.dt)))

@@ -21,17 +21,13 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-
-import matplotlib
-
-matplotlib.use("Agg")
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from design.analysis.damping import damping_table
-from design.analysis.plots import figure_png, plot_response
+from design.analysis.plots import plot_response
 from design.analysis.simulation import TimeResponse, initial_response, pluck_state
 from design.analysis.tables import flatten_columns, gain_comparison, paper_comparison, render_table
 from design.solvers.output_feedback import (
@@ -43,8 +39,12 @@ from design.studies.paper import PaperExample, load_paper_example
 from ident.fe.model import StructuralModel
 from ident.foundation.atomic import atomic_write_files
 from ident.foundation.errors import InputError
+from ident.foundation.figures import figure_png, new_figure
 from ident.foundation.provenance import package_version
 from ident.foundation.resources import data_path
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "ReproduceResult",
@@ -94,9 +94,10 @@ def paper_initial_state(example: PaperExample, beam: StructuralModel | None) -> 
         Initial state (10,), extra output matrix for the tip velocity (or empty), labels, text.
     """
     n = example.A.shape[0] // 2
-    if beam is not None and beam.n_dof == n and "tip" in beam.recovery_labels:
+    labels = () if beam is None else beam.recovery_labels or ()  # filled in on construction
+    if beam is not None and beam.n_dof == n and "tip" in labels:
         x0 = pluck_state(beam, tip_label="tip", deflection=1e-3)
-        Z = beam.recovery_outputs(quantity="velocity")[[beam.recovery_labels.index("tip")]]
+        Z = beam.recovery_outputs(quantity="velocity")[[labels.index("tip")]]
         return x0, Z, ("tip velocity [m/s]",), "pluck: static 1 mm tip deflection, from rest"
     x0 = np.concatenate([np.full(n, 1e-3), np.zeros(n)])
     return x0, None, (), "theta = 1e-3 rad at every node, from rest"
@@ -184,7 +185,7 @@ def reproduce_paper(
                                z_labels=z_labels)
         for name, G in cases.items()
     }
-    quantity = "z" if Z is not None else "y"
+    quantity: Literal["z", "y"] = "z" if Z is not None else "y"
     figures = {}
     titles = {
         "fig5": ("open loop", "Fig. 5: no control"),
@@ -192,12 +193,12 @@ def reproduce_paper(
         "fig7": ("G(a)", "Fig. 7: cross feedback G(a)"),
     }
     for key, (case, title) in titles.items():
-        fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+        fig = new_figure((7.0, 3.2))
         ax = fig.add_subplot()
         plot_response(responses[case], quantity=quantity, channel=0, ax=ax, lw=0.8)
         ax.set_title(f"{title} ({x0_text})", fontsize=9)
         figures[key] = fig
-    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    fig = new_figure((7.0, 3.2))
     ax = fig.add_subplot()
     plot_response(responses["G(a)"], quantity="u", channel=0, ax=ax, lw=0.8)
     ax.set_title(f"Fig. 8: actuator 1 input, G(a) ({x0_text})", fontsize=9)

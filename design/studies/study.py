@@ -12,13 +12,13 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from design.analysis.damping import damping_table
-from design.analysis.plots import figure_png, plot_damping, plot_response
+from design.analysis.plots import plot_damping, plot_response
 from design.analysis.simulation import TimeResponse, initial_response, pluck_state
 from design.analysis.tables import render_table
 from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_feedback
@@ -26,7 +26,11 @@ from design.studies.cases import DesignFile, ResolvedCase, resolve_case
 from ident.fe.model import StructuralModel
 from ident.foundation.atomic import atomic_write_files
 from ident.foundation.errors import InputError
+from ident.foundation.figures import figure_png, new_figure
 from ident.foundation.provenance import package_version
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["DesignStudy", "design_study", "gain_table", "write_study"]
 
@@ -94,7 +98,10 @@ def design_study(
         results[case.name] = res
     damping = damping_table(A, B, C, {name: res.G for name, res in results.items()})
     x0 = pluck_state(model, tip_label=tip_label, deflection=design.tip_deflection)
-    Z = model.recovery_outputs(quantity="velocity")[[model.recovery_labels.index(tip_label)]]
+    labels = model.recovery_labels
+    if labels is None:  # StructuralModel fills in default labels on construction
+        raise TypeError("model.recovery_labels is None: not a StructuralModel as constructed")
+    Z = model.recovery_outputs(quantity="velocity")[[labels.index(tip_label)]]
     if dt is None:
         dt = min(_step(A - B @ res.G @ C) for res in results.values())
         dt = min(dt, _step(A))
@@ -143,7 +150,7 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
     """Tip velocity of every case over the open loop, actuator inputs, and damping bars."""
     figures = {}
     names = [n for n in study.responses if n != "no control"]
-    fig = Figure(figsize=(7.5, 1.9 * len(names) + 0.6), layout="constrained")
+    fig = new_figure((7.5, 1.9 * len(names) + 0.6))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     for ax, name in zip(axes, names, strict=True):
         plot_response(study.responses["no control"], quantity="z", ax=ax, color="0.7", lw=0.6,
@@ -151,7 +158,7 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
         plot_response(study.responses[name], quantity="z", ax=ax, lw=0.8, label=name)
         ax.legend(loc="upper right", fontsize=8)
     figures["tip_velocity"] = fig
-    fig = Figure(figsize=(7.5, 1.9 * len(names) + 0.6), layout="constrained")
+    fig = new_figure((7.5, 1.9 * len(names) + 0.6))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     for ax, name in zip(axes, names, strict=True):
         resp = study.responses[name]
@@ -160,7 +167,7 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
                           ylabel=f"u [V], {name}")
         ax.legend(loc="upper right", fontsize=8)
     figures["actuator_inputs"] = fig
-    fig = Figure(figsize=(7.5, 3.5), layout="constrained")
+    fig = new_figure((7.5, 3.5))
     plot_damping(study.damping, ax=fig.add_subplot())
     figures["damping"] = fig
     return figures

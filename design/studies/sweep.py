@@ -73,7 +73,7 @@ from design.solvers.output_feedback import (
 )
 from ident.fe.beam import REDUCTIONS, build_fe, build_model
 from ident.fe.description import BeamDescription, DescriptionError, parse_description
-from ident.foundation.atomic import atomic_write_bytes, atomic_write_text
+from ident.foundation.atomic import atomic_write_text
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
@@ -249,7 +249,7 @@ class PlacementSweep(Sweep):
     grid: tuple[tuple[str, tuple[float, ...]], ...]
     source: str | None = None
     description_sha256: str | None = None
-    reduction: str = "guyan"
+    reduction: Literal["guyan", "serep", "none"] = "guyan"
     damping_ratios: tuple[float, ...] | None = None
     max_element_length: float | None = None
     control_weight: float = 1e-8
@@ -262,7 +262,6 @@ class PlacementSweep(Sweep):
         if not self.grid:
             raise InputError("grid must vary at least one patch key")
         names = {p.get("name") for p in self.description.get("patches", [])}
-        targets = []
         for name, values in self.grid:
             key = name.rsplit(" [", 1)[0]
             patch, _, attr = key.rpartition(".")
@@ -273,8 +272,6 @@ class PlacementSweep(Sweep):
                 raise InputError(f"grid: {name!r}: must be '<patch>.<key> [unit]' with key one "
                                  f"of {sorted(PATCH_KEYS)}")
             _floats(values, f"grid[{key!r}]")
-            targets.append((patch, attr))
-        object.__setattr__(self, "_targets", tuple(targets))
         check_choice(self.reduction, "reduction", REDUCTIONS)
         check_choice(self.method, "method", METHODS)
         _structure(self.structure, 1, 1)
@@ -370,7 +367,8 @@ class PlacementSweep(Sweep):
         """The edited, validated description of one point (``DescriptionError`` if invalid)."""
         raw = copy.deepcopy(self.description)
         patches = raw.get("patches", [])
-        for (name, _), (patch, attr) in zip(self.grid, self._targets, strict=True):
+        for name, _ in self.grid:
+            patch, _, attr = name.rsplit(" [", 1)[0].rpartition(".")  # checked on construction
             table = next(p for p in patches if p.get("name") == patch)
             table[attr] = float(params[name])
         if self.max_element_length is not None:
@@ -580,8 +578,8 @@ class RobustnessSweep(Sweep):
         s_w = np.broadcast_to(np.asarray(self.frequency_std), (k,))
         s_z = np.broadcast_to(np.asarray(self.damping_std), (k,))
         e_w, e_z = rng.standard_normal(k), rng.standard_normal(k)
-        e_b = rng.standard_normal(self.B.shape[1])
-        e_c = rng.standard_normal(self.C.shape[0])
+        e_b = rng.standard_normal((self.B.shape[1],))
+        e_c = rng.standard_normal((self.C.shape[0],))
         new = lam.copy()
         for i_pair, sw, sz, ew, ez in zip(pairs, s_w, s_z, e_w, e_z, strict=True):
             omega = abs(lam[i_pair]) * (1 + sw * ew)
@@ -597,9 +595,10 @@ class RobustnessSweep(Sweep):
     def evaluate(self, params: Mapping[str, float]) -> dict[str, Any]:
         """Stability and damping of the perturbed closed loop; the result row."""
         A, B, C, d_omega = self.sample(int(params["sample"]))
-        row = _modes_row(A, A - B @ self.G @ C, self.n_modes)
-        row = {"status": "ok" if row["spectral abscissa [1/s]"] < 0 else "unstable",
-               "message": "", **row}
+        modes = _modes_row(A, A - B @ self.G @ C, self.n_modes)
+        row: dict[str, Any] = {
+            "status": "ok" if modes["spectral abscissa [1/s]"] < 0 else "unstable",
+            "message": "", **modes}
         for k, dw in enumerate(d_omega[: self.n_modes]):
             row[f"d_omega_{k + 1} [-]"] = float(dw)
         return row
@@ -783,12 +782,12 @@ def _finish(folder: Path, sweep: Sweep, figure: bool) -> pd.DataFrame:
     table = load_sweep_table(folder)
     atomic_write_text(folder / "results.csv", table.to_csv(index=False))
     if figure and len(table):
-        from design.analysis.plots import figure_png
         from design.studies.sweep_plots import sweep_figure
+        from ident.foundation.figures import figure_png
 
         fig = sweep_figure(table, sweep)
         if fig is not None:
-            atomic_write_bytes(folder / "figure.png", figure_png(fig))
+            figure_png(fig, folder / "figure.png")
     return table
 
 

@@ -7,17 +7,23 @@ made) and returns what it drew.
 
 from __future__ import annotations
 
-import numpy as np
-import pandas as pd
-from matplotlib.axes import Axes
-from matplotlib.container import BarContainer
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
+from typing import TYPE_CHECKING
 
-from design.analysis.simulation import TimeResponse
-from design.compensators.limits import ActuatorLimitCheck
-from design.compensators.spillover import SpilloverResult
+import numpy as np
+
 from ident.foundation.errors import InputError
+from ident.foundation.figures import axes, new_figure
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.container import BarContainer
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from design.analysis.simulation import TimeResponse
+    from design.compensators.limits import ActuatorLimitCheck
+    from design.compensators.spillover import SpilloverResult
 
 __all__ = [
     "plot_actuator_voltage",
@@ -30,10 +36,7 @@ __all__ = [
 _ROLE_COLOURS = {"designed": "tab:blue", "spillover": "tab:red", "compensator": "tab:gray"}
 
 
-def _axes(ax: Axes | None, size=(7.0, 3.6)) -> Axes:
-    if ax is not None:
-        return ax
-    return Figure(figsize=size, layout="constrained").add_subplot()
+_FIGSIZE = (7.0, 3.6)
 
 
 def plot_sweep(
@@ -68,7 +71,7 @@ def plot_sweep(
     for col in (x, y, by):
         if col is not None and col not in table.columns:
             raise InputError(f"the table has no column {col!r}")
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     ok = table[table["status"] == "ok"] if "status" in table else table
     groups = [(None, ok)] if by is None else list(ok.groupby(by))
     lines = []
@@ -93,7 +96,7 @@ def plot_robustness(table: pd.DataFrame, *, bins: int = 40, ax: Axes | None = No
     -------
     matplotlib.container.BarContainer
     """
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     z = table["min zeta [-]"].to_numpy(float)
     _, _, bars = ax.hist(z, bins=bins, color="tab:blue", alpha=0.8)
     ax.axvline(0.0, color="tab:red", lw=1)
@@ -114,7 +117,7 @@ def plot_spillover(result: SpilloverResult, *, n_modes: int | None = None,
     list of matplotlib.lines.Line2D
         Open-loop markers, then one closed-loop series per role present.
     """
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     k = result.omega_open.size if n_modes is None else min(n_modes, result.omega_open.size)
     role = np.array(result.role[:k])
     (open_line,) = ax.plot(result.omega_open[:k], result.zeta_open[:k], "o", mfc="none",
@@ -151,7 +154,7 @@ def plot_actuator_voltage(
     """
     if not 0 <= channel < response.u.shape[1]:
         raise InputError(f"channel must be in [0, {response.u.shape[1]}), got {channel}")
-    ax = _axes(ax)
+    ax = axes(ax, figsize=_FIGSIZE)
     t = response.t * 1e3
     (u_line,) = ax.plot(t, response.u[:, channel], lw=0.8, label=check.labels[channel])
     lines = [u_line]
@@ -178,16 +181,17 @@ def plot_actuator_voltage(
 def sweep_figure(table: pd.DataFrame, sweep) -> Figure | None:
     """The figure a sweep writes: damping vs its first parameter, or the robustness histogram."""
     if sweep.kind == "robustness":
-        ax = _axes(None)
-        plot_robustness(table, ax=ax)
-        return ax.figure
+        fig = new_figure(_FIGSIZE)
+        plot_robustness(table, ax=fig.add_subplot())
+        return fig
     x, by = sweep.figure_axes()
     if x is None or x not in table or "min zeta [-]" not in table:
         return None
     ok = table[table.get("status", "ok") == "ok"]
     if by is not None and ok[by].nunique() > 12:
         by = None
-    ax = _axes(None)
+    fig = new_figure(_FIGSIZE)
+    ax = fig.add_subplot()
     plot_sweep(table, x, by=by, ax=ax)
     ax.set_title(f"{sweep.kind} sweep: {len(ok)} designs", fontsize=9)
-    return ax.figure
+    return fig

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from design.analysis.plots import figure_png
 from design.analysis.tables import flatten_columns, paper_comparison, render_table
 from design.studies.cases import DesignFile, default_design_file, load_design_file
 from design.studies.paper import load_paper_example
 from design.studies.study import DesignStudy, design_study, gain_table, study_figures
 from ident.foundation.atomic import atomic_write_files
+from ident.foundation.figures import figure_png
 from ident.foundation.provenance import file_sha256, package_version
 from ident.update.identification import Identification, identification_report, identify
 

@@ -5,22 +5,21 @@ Every function takes ``ax=None`` (a new figure is made) and returns what it drew
 
 from __future__ import annotations
 
-import io
-import os
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.collections import PathCollection
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 
-from ident.foundation.atomic import atomic_write_bytes
 from ident.foundation.errors import InputError
+from ident.foundation.figures import axes
 from ident.modal.extraction import STATUS_LABELS, ModalResult, StabilizationDiagram
 from ident.modal.frf import FRFData
 
-__all__ = ["plot_coherence", "plot_frf", "plot_stabilization", "save_figure"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.collections import PathCollection
+    from matplotlib.lines import Line2D
+
+__all__ = ["plot_coherence", "plot_frf", "plot_stabilization"]
 
 _STYLE = {
     "o": {"marker": ".", "color": "0.7", "label": "new"},
@@ -31,10 +30,12 @@ _STYLE = {
 }
 
 
-def _axes(ax: Axes | None, size=(7.0, 4.0)) -> Axes:
-    if ax is not None:
-        return ax
-    return Figure(figsize=size, layout="constrained").add_subplot()
+def _labels(frf: FRFData) -> tuple[tuple[str, ...], ...]:
+    """Outputs, inputs and their units of an FRF set (FRFData fills them in on construction)."""
+    labels = (frf.outputs, frf.inputs, frf.output_units, frf.input_units)
+    if any(v is None for v in labels):
+        raise TypeError("frf has no labels or units: not an FRFData as constructed")
+    return tuple(v for v in labels if v is not None)
 
 
 def plot_stabilization(
@@ -61,7 +62,7 @@ def plot_stabilization(
         ``"poles"``: the scatter of each stability class (``PathCollection``), ``"frf"``: the
         mode-indicator line or None, ``"modes"``: the mode lines.
     """
-    ax = _axes(ax)
+    ax = axes(ax, figsize=(7.0, 4.0))
     drawn: dict[str, PathCollection] = {}
     for code, name in enumerate(STATUS_LABELS):
         f, n = [], []
@@ -119,9 +120,10 @@ def plot_frf(
             f"output must be in [0, {frf.n_outputs}) and input in [0, {frf.n_inputs}), got "
             f"{output}, {input}"
         )
-    ax = _axes(ax)
+    outputs, inputs, out_units, in_units = _labels(frf)
+    ax = axes(ax, figsize=(7.0, 4.0))
     h = frf.H[:, output, input]
-    name = f"{frf.outputs[output]} / {frf.inputs[input]}"
+    name = f"{outputs[output]} / {inputs[input]}"
     lines = ax.semilogy(frf.f, np.abs(h), label=name, linewidth=0.9)
     if modes is not None:
         if modes.L is None or modes.phi.shape[0] != frf.n_outputs:
@@ -132,7 +134,7 @@ def plot_frf(
         synth = (R / (jw - lam) + R.conj() / (jw - lam.conj())).sum(axis=1)
         lines += ax.semilogy(frf.f, np.abs(synth), "--", label="modal synthesis", linewidth=0.9)
     ax.set_xlabel("frequency f [Hz]")
-    unit = f"{frf.output_units[output]}/{frf.input_units[input]}".strip("/")
+    unit = f"{out_units[output]}/{in_units[input]}".strip("/")
     ax.set_ylabel(f"|H| [{unit}]" if unit else "|H|")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
@@ -150,18 +152,11 @@ def plot_coherence(frf: FRFData, *, output: int = 0, ax: Axes | None = None) -> 
         raise InputError("this FRF set has no coherence")
     if not 0 <= output < frf.n_outputs:
         raise InputError(f"output must be in [0, {frf.n_outputs}), got {output}")
-    ax = _axes(ax)
-    (line,) = ax.plot(frf.f, frf.coherence[:, output], linewidth=0.9, label=frf.outputs[output])
+    outputs = _labels(frf)[0]
+    ax = axes(ax, figsize=(7.0, 4.0))
+    (line,) = ax.plot(frf.f, frf.coherence[:, output], linewidth=0.9, label=outputs[output])
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("frequency f [Hz]")
     ax.set_ylabel("coherence [-]")
     ax.grid(True, alpha=0.3)
     return line
-
-
-def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 150) -> Path:
-    """Render ``fig`` as PNG in memory and write it atomically."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    atomic_write_bytes(path, buf.getvalue())
-    return Path(path)
