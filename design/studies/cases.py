@@ -24,19 +24,18 @@ so a design file can be read without a model.
 
 from __future__ import annotations
 
-import math
+import hashlib
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast
 
 import numpy as np
 
 from design.solvers.output_feedback import METHODS, off_diagonal_penalty
+from ident.foundation.config import Reader, load_toml
 from ident.foundation.errors import InputError
-from ident.foundation.provenance import file_sha256
 from ident.foundation.resources import data_path
 
 __all__ = [
@@ -53,6 +52,7 @@ __all__ = [
 _TOP = {"version", "duration", "tip_deflection", "defaults", "cases"}
 _CASE = {"name", "Q", "R", "X0", "penalty", "structure", "method"}
 _DEFAULTS = _CASE - {"name", "Q"}
+_Method = Literal["newton", "moerder-calise"]
 
 
 class DesignFileError(InputError):
@@ -82,7 +82,7 @@ class DesignCase:
     X0: Any = "identity"
     penalty: Any = None
     structure: Any = "full"
-    method: str = "newton"
+    method: _Method = "newton"
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,7 @@ class ResolvedCase:
     X0: np.ndarray
     penalty: np.ndarray | None
     structure: np.ndarray
-    method: str
+    method: _Method
 
 
 def default_design_file() -> Path:
@@ -136,70 +136,45 @@ def load_design_file(path: str | os.PathLike[str]) -> DesignFile:
         The file is missing, not TOML, or has unknown, missing or ill-typed keys.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DesignFileError(f"design file {p} does not exist")
-    try:
-        with open(p, "rb") as fh:
-            raw = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignFileError(f"{p}: not valid TOML ({exc})") from exc
+    raw, data = load_toml(p, what="design file", error=DesignFileError)
     design = parse_design(raw, source=p.name)
     return DesignFile(
         cases=design.cases, duration=design.duration, tip_deflection=design.tip_deflection,
-        source=p.name, sha256=file_sha256(p),
+        source=p.name, sha256=hashlib.sha256(data).hexdigest(),
     )
 
 
 def parse_design(raw: Mapping[str, Any], *, source: str = "<dict>") -> DesignFile:
     """Check a design given as a mapping (the content of a design file)."""
-
-    def fail(key: str, what: str) -> DesignFileError:
-        return DesignFileError(f"{source}: {key}: {what}")
-
-    unknown = set(raw) - _TOP
-    if unknown:
-        raise fail(sorted(unknown)[0], f"unknown key (allowed: {', '.join(sorted(_TOP))})")
-    if raw.get("version") != 1:
-        raise fail("version", f"must be 1, got {raw.get('version')!r}")
-    duration = _positive(raw.get("duration", 0.25), "duration", fail)
-    tip = _positive(raw.get("tip_deflection", 1e-3), "tip_deflection", fail)
-    defaults = raw.get("defaults", {})
-    if not isinstance(defaults, Mapping):
-        raise fail("defaults", "must be a table")
-    bad = set(defaults) - _DEFAULTS
-    if bad:
-        raise fail(f"defaults.{sorted(bad)[0]}", "unknown key")
-    cases_raw = raw.get("cases")
-    if not isinstance(cases_raw, list) or not cases_raw:
-        raise fail("cases", "must be a non-empty array of tables ([[cases]])")
+    r = Reader(source, error=DesignFileError)
+    top = r.table(raw, "", required=True)
+    r.keys(top, "", _TOP)
+    r.version(top, 1, required=True)
+    duration = r.number(top, "", "duration", default=0.25, positive=True)
+    tip = r.number(top, "", "tip_deflection", default=1e-3, positive=True)
+    defaults = r.table(top.get("defaults"), "defaults", required=False)
+    r.keys(defaults, "defaults", _DEFAULTS)
+    cases_raw = r.array(top.get("cases"), "cases", required=True)
+    if not cases_raw:
+        raise r.error("cases", "must be a non-empty array of tables ([[cases]])")
     cases = []
     names = set()
-    for i, case in enumerate(cases_raw):
+    for i, item in enumerate(cases_raw):
         key = f"cases[{i}]"
-        if not isinstance(case, Mapping):
-            raise fail(key, "must be a table")
-        bad = set(case) - _CASE
-        if bad:
-            allowed = ", ".join(sorted(_CASE))
-            raise fail(f"{key}.{sorted(bad)[0]}", f"unknown key (allowed: {allowed})")
-        for required in ("name", "Q"):
-            if required not in case:
-                raise fail(f"{key}.{required}", "missing")
-        name = case["name"]
-        if not isinstance(name, str) or not name:
-            raise fail(f"{key}.name", "must be a non-empty string")
+        case = r.table(item, key, required=True)
+        r.keys(case, key, _CASE)
+        r.require(case, key, ("name", "Q"))
+        name = r.string(case, key, "name")
         if name in names:
-            raise fail(f"{key}.name", f"duplicate case name {name!r}")
+            raise r.error(f"{key}.name", f"duplicate case name {name!r}")
         if name == "no control":
-            raise fail(f"{key}.name", "'no control' is reserved for the open loop")
+            raise r.error(f"{key}.name", "'no control' is reserved for the open loop")
         names.add(name)
         merged = {**defaults, **case}
-        method = merged.get("method", "newton")
-        if method not in METHODS:
-            raise fail(f"{key}.method", f"must be one of {', '.join(METHODS)}, got {method!r}")
+        method = cast(_Method, r.choice(merged, key, "method", METHODS, default="newton"))
         for mkey in ("Q", "R", "X0", "penalty", "structure"):
             if mkey in merged:
-                _check_spec(merged[mkey], f"{key}.{mkey}", mkey, fail)
+                _check_spec(merged[mkey], f"{key}.{mkey}", mkey, r)
         cases.append(DesignCase(
             name=name, Q=merged["Q"], R=merged.get("R", "identity"),
             X0=merged.get("X0", "identity"), penalty=merged.get("penalty"),
@@ -208,14 +183,7 @@ def parse_design(raw: Mapping[str, Any], *, source: str = "<dict>") -> DesignFil
     return DesignFile(cases=tuple(cases), duration=duration, tip_deflection=tip, source=source)
 
 
-def _positive(value, key, fail) -> float:
-    if (isinstance(value, bool) or not isinstance(value, int | float) or not value > 0
-            or not math.isfinite(value)):
-        raise fail(key, f"must be a positive number, got {value!r}")
-    return float(value)
-
-
-def _check_spec(value, key, kind, fail) -> None:
+def _check_spec(value: Any, key: str, kind: str, r: Reader) -> None:
     """Types only; sizes are checked against the model in :func:`resolve_case`."""
     if kind == "structure":
         if value in ("full", "diagonal"):
@@ -224,13 +192,13 @@ def _check_spec(value, key, kind, fail) -> None:
             isinstance(row, list) and all(isinstance(v, bool) for v in row) for row in value
         ):
             return
-        raise fail(key, "must be 'full', 'diagonal' or rows of true/false")
+        raise r.error(key, "must be 'full', 'diagonal' or rows of true/false")
     if kind == "penalty" and value is None:
         return
     if value == "identity" and kind != "penalty":
         return
     if isinstance(value, bool):
-        raise fail(key, "must be a number or a list of numbers, got a boolean")
+        raise r.error(key, "must be a number or a list of numbers, got a boolean")
     if isinstance(value, int | float):
         return
     if isinstance(value, list) and value:
@@ -240,7 +208,7 @@ def _check_spec(value, key, kind, fail) -> None:
                 isinstance(v, int | float) and not isinstance(v, bool) for v in row)
                for row in value):
             return
-    raise fail(key, "must be 'identity', a number, a list (diagonal) or a list of rows")
+    raise r.error(key, "must be 'identity', a number, a list (diagonal) or a list of rows")
 
 
 def _matrix(spec, size: int, key: str) -> np.ndarray:

@@ -23,15 +23,14 @@ raises :class:`DescriptionError` naming the file and the TOML key path, e.g.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ident.fe.model import freeze_mapping, thaw_mapping
+from ident.foundation.config import Reader, load_toml
 from ident.foundation.errors import InputError
 
 __all__ = [
@@ -401,14 +400,7 @@ def load_description(path: str | os.PathLike[str]) -> BeamDescription:
         The file is missing, is not TOML, or its content is invalid (the message names the key).
     """
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise DescriptionError(f"{p}: cannot read the beam description ({exc.strerror})") from exc
-    try:
-        mapping = tomllib.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise DescriptionError(f"{p.name}: not a valid TOML file: {exc}") from exc
+    mapping, data = load_toml(p, what="beam description", error=DescriptionError)
     return parse_description(mapping, source=p.name, sha256=hashlib.sha256(data).hexdigest())
 
 
@@ -436,15 +428,13 @@ def parse_description(
         Unknown keys, missing or non-positive values, overlapping patches, a patch off the beam,
         missing material constants, ...; the message names the TOML key path.
     """
-    r = _Reader(source or "description")
+    r = Reader(source or "description", error=DescriptionError)
     top = r.table(mapping, "", required=True)
     r.keys(top, "", {
         "version", "name", "materials", "segments", "boundary", "patches", "point_masses",
         "measurement_points", "mesh", "model", "damping",
     })
-    version = top.get("version", DESCRIPTION_VERSION)
-    if isinstance(version, bool) or version != DESCRIPTION_VERSION:
-        raise r.error("version", f"must be {DESCRIPTION_VERSION}, got {version!r}")
+    r.version(top, DESCRIPTION_VERSION, required=False)
     name = r.string(top, "", "name", default="")
     materials = r.table(top.get("materials", {}), "materials", required=True)
     for mat_name in materials:
@@ -484,7 +474,7 @@ def parse_description(
 # ---------------------------------------------------------------------------------------------
 # Sections
 # ---------------------------------------------------------------------------------------------
-def _segments(r: _Reader, top: Mapping, materials: Mapping) -> tuple[Segment, ...]:
+def _segments(r: Reader, top: Mapping, materials: Mapping) -> tuple[Segment, ...]:
     items = r.array(top.get("segments"), "segments", required=True)
     if not items:
         raise r.error("segments", "needs at least one [[segments]] table")
@@ -514,15 +504,15 @@ def _segments(r: _Reader, top: Mapping, materials: Mapping) -> tuple[Segment, ..
             thickness=r.positive(seg, key, "thickness"), material=material,
         ))
         x += seg_len
-    for i, seg in enumerate(out):
-        if seg.length <= POSITION_RTOL * x:
-            raise r.error(f"segments[{i}].length", f"{seg.length:g} m is too short for a beam "
-                          f"of {x:g} m")
+    for i, segment in enumerate(out):
+        if segment.length <= POSITION_RTOL * x:
+            raise r.error(f"segments[{i}].length", f"{segment.length:g} m is too short for a "
+                          f"beam of {x:g} m")
     return tuple(out)
 
 
 def _material(
-    r: _Reader, materials: Mapping, name: str, needed: Sequence[str], used_by: str
+    r: Reader, materials: Mapping, name: str, needed: Sequence[str], used_by: str
 ) -> dict[str, float]:
     if name not in materials:
         known = ", ".join(sorted(materials)) or "none"
@@ -540,7 +530,7 @@ def _material(
     return out
 
 
-def _boundary(r: _Reader, boundary: Mapping, side: str) -> Boundary:
+def _boundary(r: Reader, boundary: Mapping, side: str) -> Boundary:
     key = f"boundary.{side}"
     tbl = r.table(boundary.get(side), key, required=True)
     r.keys(tbl, key, {"type", "translational_stiffness", "rotational_stiffness"})
@@ -563,7 +553,7 @@ def _boundary(r: _Reader, boundary: Mapping, side: str) -> Boundary:
 
 
 def _patches(
-    r: _Reader, top: Mapping, materials: Mapping, segments: tuple[Segment, ...]
+    r: Reader, top: Mapping, materials: Mapping, segments: tuple[Segment, ...]
 ) -> tuple[Patch, ...]:
     items = r.array(top.get("patches", []), "patches", required=True)
     length = segments[-1].end
@@ -620,7 +610,7 @@ def _patches(
 
 
 def _check_patch_on_segments(
-    r: _Reader, key: str, patch: Patch, segments: tuple[Segment, ...], tol: float
+    r: Reader, key: str, patch: Patch, segments: tuple[Segment, ...], tol: float
 ) -> None:
     under = [s for s in segments if s.start < patch.end - tol and s.end > patch.start + tol]
     if len({s.thickness for s in under}) > 1:
@@ -632,7 +622,7 @@ def _check_patch_on_segments(
         )
 
 
-def _check_overlaps(r: _Reader, patches: list[Patch], tol: float) -> None:
+def _check_overlaps(r: Reader, patches: list[Patch], tol: float) -> None:
     for j, pj in enumerate(patches):
         for i in range(j):
             pi = patches[i]
@@ -645,7 +635,7 @@ def _check_overlaps(r: _Reader, patches: list[Patch], tol: float) -> None:
                 )
 
 
-def _point_masses(r: _Reader, top: Mapping, length: float) -> tuple[PointMass, ...]:
+def _point_masses(r: Reader, top: Mapping, length: float) -> tuple[PointMass, ...]:
     items = r.array(top.get("point_masses", []), "point_masses", required=True)
     out = []
     for i, item in enumerate(items):
@@ -654,7 +644,7 @@ def _point_masses(r: _Reader, top: Mapping, length: float) -> tuple[PointMass, .
         r.keys(tbl, key, {"name", "position", "mass", "rotary_inertia"})
         out.append(PointMass(
             name=r.string(tbl, key, "name", default=f"mass{i + 1}"),
-            position=r.position(tbl, key, length),
+            position=_position(r, tbl, key, length),
             mass=r.positive(tbl, key, "mass"),
             rotary_inertia=r.number(tbl, key, "rotary_inertia", default=0.0, minimum=0.0),
         ))
@@ -662,7 +652,7 @@ def _point_masses(r: _Reader, top: Mapping, length: float) -> tuple[PointMass, .
     return tuple(out)
 
 
-def _measurement_points(r: _Reader, top: Mapping, length: float) -> tuple[MeasurementPoint, ...]:
+def _measurement_points(r: Reader, top: Mapping, length: float) -> tuple[MeasurementPoint, ...]:
     items = r.array(top.get("measurement_points", []), "measurement_points", required=True)
     out = []
     for i, item in enumerate(items):
@@ -674,9 +664,20 @@ def _measurement_points(r: _Reader, top: Mapping, length: float) -> tuple[Measur
             raise r.error(
                 f"{key}.name", f"{name!r} is reserved for the recovered nodal DOFs and the tip"
             )
-        out.append(MeasurementPoint(name, r.position(tbl, key, length)))
+        out.append(MeasurementPoint(name, _position(r, tbl, key, length)))
     _check_unique(r, "measurement_points", [p.name for p in out])
     return tuple(out)
+
+
+def _position(r: Reader, tbl: Mapping, path: str, length: float) -> float:
+    """``position`` of a point on the beam, x in [0, length] m."""
+    x = r.number(tbl, path, "position")
+    if x < 0 or x > length * (1 + POSITION_RTOL):
+        raise r.error(
+            r.join(path, "position"), f"off the beam: x = {x:g} m, the beam spans "
+            f"0 .. {length:g} m"
+        )
+    return min(x, length)
 
 
 def _is_nodal_label(name: str) -> bool:
@@ -686,7 +687,7 @@ def _is_nodal_label(name: str) -> bool:
     return False
 
 
-def _mesh(r: _Reader, top: Mapping) -> MeshOptions:
+def _mesh(r: Reader, top: Mapping) -> MeshOptions:
     tbl = r.table(top.get("mesh", {}), "mesh", required=True)
     r.keys(tbl, "mesh", {"max_element_length"})
     if "max_element_length" not in tbl:
@@ -694,7 +695,7 @@ def _mesh(r: _Reader, top: Mapping) -> MeshOptions:
     return MeshOptions(r.positive(tbl, "mesh", "max_element_length"))
 
 
-def _options(r: _Reader, top: Mapping) -> ModelOptions:
+def _options(r: Reader, top: Mapping) -> ModelOptions:
     tbl = r.table(top.get("model", {}), "model", required=True)
     r.keys(tbl, "model", {"include_patch_mass", "include_patch_stiffness"})
     return ModelOptions(
@@ -703,7 +704,7 @@ def _options(r: _Reader, top: Mapping) -> ModelOptions:
     )
 
 
-def _damping(r: _Reader, top: Mapping) -> Damping:
+def _damping(r: Reader, top: Mapping) -> Damping:
     tbl = r.table(top.get("damping", {}), "damping", required=True)
     r.keys(tbl, "damping", {"model", "alpha", "beta", "ratios"})
     model = r.choice(tbl, "damping", "model", DAMPING_MODELS, default="none")
@@ -727,132 +728,9 @@ def _damping(r: _Reader, top: Mapping) -> Damping:
     )
 
 
-def _check_unique(r: _Reader, key: str, names: list[str]) -> None:
+def _check_unique(r: Reader, key: str, names: list[str]) -> None:
     seen: dict[str, int] = {}
     for i, n in enumerate(names):
         if n in seen:
             raise r.error(f"{key}[{i}].name", f"{n!r} is already used by {key}[{seen[n]}]")
         seen[n] = i
-
-
-# ---------------------------------------------------------------------------------------------
-# Typed access with key paths
-# ---------------------------------------------------------------------------------------------
-class _Reader:
-    """Typed access to TOML values; every error names ``source: key.path``."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def error(self, key: str, message: str) -> DescriptionError:
-        where = f"{key}: " if key else ""
-        return DescriptionError(f"{self.source}: {where}{message}")
-
-    @staticmethod
-    def _join(path: str, key: str) -> str:
-        return f"{path}.{key}" if path else key
-
-    def table(self, value: Any, key: str, *, required: bool) -> Mapping:
-        if value is None:
-            if required:
-                raise self.error(key, "missing")
-            return {}
-        if not isinstance(value, Mapping):
-            raise self.error(key, f"must be a table, got {type(value).__name__}")
-        return value
-
-    def array(self, value: Any, key: str, *, required: bool) -> list:
-        if value is None:
-            if required:
-                raise self.error(key, "missing")
-            return []
-        if not isinstance(value, list):
-            raise self.error(key, f"must be an array, got {type(value).__name__}")
-        return value
-
-    def keys(self, tbl: Mapping, path: str, allowed: set[str]) -> None:
-        for k in tbl:
-            if k not in allowed:
-                raise self.error(
-                    self._join(path, k), f"unknown key (allowed: {', '.join(sorted(allowed))})"
-                )
-
-    def number(
-        self,
-        tbl: Mapping,
-        path: str,
-        key: str,
-        *,
-        default: float | None = None,
-        minimum: float | None = None,
-        positive: bool = False,
-        nonzero: bool = False,
-    ) -> float:
-        name = self._join(path, key)
-        if key not in tbl:
-            if default is None:
-                raise self.error(name, "missing")
-            return float(default)
-        return self.check_number(
-            tbl[key], name, minimum=minimum, positive=positive, nonzero=nonzero
-        )
-
-    def check_number(
-        self,
-        value: Any,
-        name: str,
-        *,
-        minimum: float | None = None,
-        positive: bool = False,
-        nonzero: bool = False,
-    ) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(name, f"must be a number, got {type(value).__name__} {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(name, f"must be finite, got {value}")
-        if positive and value <= 0:
-            raise self.error(name, f"must be positive, got {value:g}")
-        if nonzero and value == 0:
-            raise self.error(name, "must not be zero")
-        if minimum is not None and value < minimum:
-            raise self.error(name, f"must be >= {minimum:g}, got {value:g}")
-        return value
-
-    def positive(self, tbl: Mapping, path: str, key: str) -> float:
-        return self.number(tbl, path, key, positive=True)
-
-    def position(self, tbl: Mapping, path: str, length: float) -> float:
-        x = self.number(tbl, path, "position")
-        if x < 0 or x > length * (1 + POSITION_RTOL):
-            raise self.error(
-                self._join(path, "position"), f"off the beam: x = {x:g} m, the beam spans "
-                f"0 .. {length:g} m"
-            )
-        return min(x, length)
-
-    def string(self, tbl: Mapping, path: str, key: str, *, default: str | None = None) -> str:
-        if key not in tbl:
-            if default is None:
-                raise self.error(self._join(path, key), "missing")
-            return default
-        value = tbl[key]
-        if not isinstance(value, str) or not value.strip():
-            raise self.error(self._join(path, key), f"must be a non-empty string, got {value!r}")
-        return value
-
-    def choice(
-        self, tbl: Mapping, path: str, key: str, allowed: tuple[str, ...], *,
-        default: str | None = None,
-    ) -> str:
-        value = self.string(tbl, path, key, default=default)
-        if value not in allowed:
-            options = ", ".join(repr(a) for a in allowed)
-            raise self.error(self._join(path, key), f"must be one of {options}, got {value!r}")
-        return value
-
-    def boolean(self, tbl: Mapping, path: str, key: str, *, default: bool) -> bool:
-        value = tbl.get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(self._join(path, key), f"must be true or false, got {value!r}")
-        return value

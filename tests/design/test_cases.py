@@ -44,11 +44,15 @@ GOOD = {"version": 1, "cases": [{"name": "a", "Q": "identity"}]}
          "duplicate case name"),
         ({"version": 1, "cases": [{"name": "a", "Q": "eye"}]}, r"cases\[0\].Q: must be"),
         ({"version": 1, "cases": [{"name": "a", "Q": 1, "method": "newt"}]},
-         r"cases\[0\].method: must be one of newton, moerder-calise"),
+         r"cases\[0\].method: must be one of 'newton', 'moerder-calise', got 'newt'"),
         ({"version": 1, "cases": [{"name": "a", "Q": 1, "structure": "upper"}]},
          r"cases\[0\].structure: must be 'full', 'diagonal'"),
-        ({**GOOD, "duration": -1}, "duration: must be a positive number"),
-        ({**GOOD, "duration": float("inf")}, "duration: must be a positive number"),
+        ({**GOOD, "duration": -1}, "duration: must be positive, got -1"),
+        ({**GOOD, "duration": float("inf")}, "duration: must be finite, got inf"),
+        ({**GOOD, "tip_deflection": "1 mm"}, "tip_deflection: must be a number, got str"),
+        ({"cases": GOOD["cases"]}, "version: missing"),
+        ({**GOOD, "cases": [1.0]}, r"cases\[0\]: must be a table, got float"),
+        ({**GOOD, "defaults": []}, "defaults: must be a table, got list"),
         ({"version": 1, "cases": [{"name": "no control", "Q": 1}]},
          r"cases\[0\].name: 'no control' is reserved"),
         ({**GOOD, "defaults": {"Q": 1}}, "defaults.Q: unknown key"),
@@ -72,9 +76,9 @@ def test_sizes_are_checked_against_the_model():
 
 
 def test_missing_and_broken_files(tmp_path):
-    with pytest.raises(DesignFileError, match="does not exist"):
+    with pytest.raises(DesignFileError, match="cannot read the design file: it does not exist"):
         load_design_file(tmp_path / "none.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("version = \n")
-    with pytest.raises(DesignFileError, match="not valid TOML"):
+    with pytest.raises(DesignFileError, match=r"bad\.toml: not a valid TOML file"):
         load_design_file(bad)
