@@ -1,7 +1,17 @@
 """The ``piezo`` command: mounts the ident and design subcommands.
 
-Bad input (a :class:`ValueError`, including file errors raised as such) prints one line,
-``piezo: error: ...``, on stderr and exits with status 2; no traceback, no partial output.
+Exit status and what is printed on stderr:
+
+* 0: done (``piezo validate --strict``: 1 when the model fails the test);
+* 2 (:data:`EXIT_INPUT`): bad input, one line ``piezo: error: ...`` saying what to change, no
+  traceback and no partial output. That is a usage error of the command line (argparse), a
+  :class:`~ident.foundation.errors.PiezoError` (an :class:`InputError` about an argument or
+  a file, or a :class:`NumericalError` about what in the input made a computation fail) or
+  an :class:`OSError` (a file that cannot be read or written);
+* 70 (:data:`EXIT_INTERNAL`, ``EX_SOFTWARE`` of sysexits.h): any other exception, a defect
+  in piezo: one line ``piezo: internal error: TYPE: message (...)``; ``piezo --debug ...``
+  lets the exception through with its full traceback (also for the errors above);
+* 130 (:data:`EXIT_INTERRUPTED`): interrupted (Ctrl-C), ``piezo: interrupted``.
 """
 
 from __future__ import annotations
@@ -16,14 +26,23 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 import ident.cli
-from ident.foundation.errors import InputError
+from ident.foundation.errors import InputError, PiezoError
 from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
     from design.analysis.innovations import InnovationsResult
     from ident.fe.model import StructuralModel
 
-__all__ = ["build_parser", "main"]
+__all__ = ["EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "build_parser", "main"]
+
+EXIT_INPUT = 2
+EXIT_INTERNAL = 70
+EXIT_INTERRUPTED = 130
+
+_EPILOG = (
+    "exit status: 0 done; 2 bad input (one line 'piezo: error: ...'); 70 internal error, a "
+    "defect in piezo (one line; --debug shows the traceback); 130 interrupted."
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,12 +59,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="piezo",
         description="Identification and optimal vibration control of beams with piezoceramic "
         "sensors and actuators.",
+        epilog=_EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"piezo {package_version()}")
+    parser.add_argument("--debug", action="store_true",
+                        help="let an error through with its full traceback (for reporting "
+                        "an internal error)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     ident.cli.add_commands(sub)
     add_commands(sub)
+    for command in sub.choices.values():  # also after the command: piezo modes ... --debug
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help=argparse.SUPPRESS)
     return parser
 
 
@@ -583,18 +609,31 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``piezo``; returns the exit status."""
+    """Run ``piezo``; returns the exit status (:data:`EXIT_INPUT`, :data:`EXIT_INTERNAL` ...)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, OSError) as exc:
-        message = " ".join(str(exc).split())
-        print(f"piezo: error: {message}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("piezo: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except (PiezoError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"piezo: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(f"piezo: internal error: {type(exc).__name__}: {_one_line(exc)} (a defect in "
+              f"piezo, not in the input; run 'piezo --debug {args.command} ...' for the "
+              f"traceback and report it)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _one_line(exc: BaseException) -> str:
+    """The exception's message on one line (an OSError without a message: its class)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":

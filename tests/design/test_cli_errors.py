@@ -1,0 +1,108 @@
+"""How piezo reports errors: bad input is one line and exit 2, a defect one line and exit 70.
+
+PiezoError (InputError, NumericalError) and OSError are the user's to fix: one line
+``piezo: error: ...``, status 2, no traceback. Anything else (numpy's LinAlgError, which is a
+ValueError, included) is a defect: one line ``piezo: internal error: TYPE: ...`` naming
+``--debug``, status 70; ``--debug`` lets the exception through with its traceback.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import ident.cli
+from design.cli import EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, main
+from ident.foundation.errors import InputError, NumericalError
+
+
+def _raising(exc: BaseException):
+    def command(args):
+        raise exc
+    return command
+
+
+@pytest.mark.parametrize(
+    ("exc", "status", "start"),
+    [
+        (InputError("the band is\nempty"), EXIT_INPUT, "piezo: error: the band is empty"),
+        (NumericalError("singular: widen the band"), EXIT_INPUT,
+         "piezo: error: singular: widen the band"),
+        (FileNotFoundError(2, "No such file or directory", "x.toml"), EXIT_INPUT,
+         "piezo: error: [Errno 2] No such file or directory: 'x.toml'"),
+        (np.linalg.LinAlgError("Singular matrix"), EXIT_INTERNAL,
+         "piezo: internal error: LinAlgError: Singular matrix"),
+        (ValueError("operands could not be broadcast"), EXIT_INTERNAL,
+         "piezo: internal error: ValueError: operands could not be broadcast"),
+        (KeyError("pair1"), EXIT_INTERNAL, "piezo: internal error: KeyError: 'pair1'"),
+        (KeyboardInterrupt(), EXIT_INTERRUPTED, "piezo: interrupted"),
+    ],
+)
+def test_each_kind_of_error_is_one_line_with_its_status(monkeypatch, capsys, exc, status,
+                                                         start):
+    monkeypatch.setattr(ident.cli, "_cmd_beam", _raising(exc))
+    assert main(["beam", "any.toml"]) == status
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(start), captured.err
+    assert "Traceback" not in captured.err
+    if status == EXIT_INTERNAL:
+        assert "piezo --debug beam" in lines[0]
+
+
+@pytest.mark.parametrize("argv", [["--debug", "beam", "any.toml"], ["beam", "any.toml", "--debug"]])
+@pytest.mark.parametrize("exc", [RuntimeError("a defect"), InputError("bad input")])
+def test_debug_lets_the_exception_through(monkeypatch, argv, exc):
+    monkeypatch.setattr(ident.cli, "_cmd_beam", _raising(exc))
+    with pytest.raises(type(exc), match=str(exc)):
+        main(argv)
+
+
+_DEFECT = """
+import sys
+import ident.cli
+from design.cli import main
+
+def broken(args):
+    return {}["no such key"]
+
+ident.cli._cmd_beam = broken
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("debug", [False, True])
+def test_an_internal_error_in_a_subcommand_from_the_shell(debug):
+    argv = ["--debug"] if debug else []
+    proc = subprocess.run([sys.executable, "-c", _DEFECT, *argv, "beam", "any.toml"],
+                          capture_output=True, text=True, check=False)
+    if debug:
+        assert proc.returncode == 1  # the interpreter's status for an uncaught exception
+        assert "Traceback (most recent call last)" in proc.stderr
+        assert "KeyError: 'no such key'" in proc.stderr
+    else:
+        assert proc.returncode == EXIT_INTERNAL
+        lines = proc.stderr.splitlines()
+        assert len(lines) == 1, proc.stderr
+        assert lines[0].startswith("piezo: internal error: KeyError: 'no such key'")
+        assert "--debug" in lines[0]
+
+
+def test_usage_errors_stay_one_line(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["modes"])
+    assert info.value.code == EXIT_INPUT
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("piezo: error: modes: ")
+
+
+def test_help_documents_the_exit_statuses():
+    proc = subprocess.run([sys.executable, "-m", "design", "--help"], capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0
+    text = " ".join(proc.stdout.split())
+    assert "--debug" in text
+    assert "2 bad input" in text and "70 internal error" in text
