@@ -21,15 +21,14 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 import ident.cli
 from ident.foundation.errors import InputError, PiezoError
-from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from design.analysis.innovations import InnovationsResult
     from ident.fe.model import StructuralModel
 
@@ -53,6 +52,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"piezo: error: {where + ': ' if where else ''}{message}\n")
 
 
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        kwargs.setdefault("default", argparse.SUPPRESS)
+        super().__init__(option_strings, dest, nargs=0, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        from ident.foundation.provenance import package_version
+
+        print(f"piezo {package_version()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``piezo`` with every subcommand."""
     parser = _Parser(
@@ -61,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         "sensors and actuators.",
         epilog=_EPILOG,
     )
-    parser.add_argument("--version", action="version", version=f"piezo {package_version()}")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
     parser.add_argument("--debug", action="store_true",
                         help="let an error through with its full traceback (for reporting "
                         "an internal error)")
@@ -195,7 +209,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from design.studies.sweep import PlacementSweep, run_sweep
     from ident.fe.description import load_description
 
-    grid = {key: np.linspace(a, b, n) for key, (a, b, n) in args.vary}
+    grid = {key: np.linspace(a, b, n).tolist() for key, (a, b, n) in args.vary}
     sweep = PlacementSweep.from_description(
         load_description(args.beam), grid, damping_ratios=args.damping_ratios,
         structure=args.structure,
@@ -390,6 +404,10 @@ def _validate_channels(
     with Recording(recording) as rec:
         g = rec.group(args.group)
         setup = rec.setup
+    sensor_labels, recovery_labels = model.sensor_labels, model.recovery_labels
+    if sensor_labels is None or recovery_labels is None:  # filled in on construction
+        raise TypeError("model has no sensor or recovery labels: not a StructuralModel as "
+                        "constructed")
     where = f"time group {g.name!r} of {recording}"
     available = f"(channels: {', '.join(g.channels)})"
 
@@ -403,7 +421,7 @@ def _validate_channels(
             raise InputError(f"{option}: {', '.join(map(repr, dup))} given more than once")
 
     if args.sensors is None:
-        sensors = tuple(model.sensor_labels)
+        sensors = tuple(sensor_labels)
         if any(n not in g.channels for n in sensors):
             raise InputError(f"the model's sensors ({', '.join(sensors)}) are not all channels "
                              f"of {where}; pass --sensors with the {model.n_sensors} channels "
@@ -413,7 +431,7 @@ def _validate_channels(
         check("--sensors", sensors)
         if len(sensors) != model.n_sensors:
             raise InputError(f"--sensors must name {model.n_sensors} channels (the model's "
-                             f"sensors {', '.join(model.sensor_labels)}), got {len(sensors)}")
+                             f"sensors {', '.join(sensor_labels)}), got {len(sensors)}")
     y_unit = model.units.get("y")
     for n in sensors:
         unit = setup.channel(n).unit
@@ -434,9 +452,9 @@ def _validate_channels(
     if dup:
         raise InputError(f"--measured: {', '.join(map(repr, dup))} given more than once")
     for label, channel in measured.items():
-        if label not in model.recovery_labels:
+        if label not in recovery_labels:
             raise InputError(f"--measured: {label!r} is not a recovery label of the model "
-                             f"({', '.join(model.recovery_labels)})")
+                             f"({', '.join(recovery_labels)})")
         check("--measured", [channel])
         unit = setup.channel(channel).unit
         if unit not in ("m/s", "rad/s"):
@@ -573,6 +591,8 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _print_tables(tables: dict[str, pd.DataFrame]) -> None:
+    import pandas as pd
+
     from design.analysis.tables import flatten_columns
 
     with pd.option_context("display.width", 200, "display.max_columns", 30,

@@ -1,8 +1,14 @@
 """Command-line subcommands of the identification package, mounted by ``piezo``.
 
 Each command is a function ``(args) -> int`` registered with ``set_defaults(func=...)``. Commands
-raise :class:`ValueError` (or a subclass) for bad input; ``piezo`` turns that into one line on
-stderr and a non-zero exit status. Outputs are written atomically, only once they are complete.
+raise :class:`~ident.foundation.errors.PiezoError` (an ``InputError`` or a ``NumericalError``)
+for bad input; ``piezo`` turns that into one line on stderr and exit status 2 (see
+:mod:`design.cli`). Outputs are written atomically, only once they are complete.
+
+Registering the commands imports nothing beyond argparse: each command imports what it uses
+when it runs, so ``piezo --help`` starts in a fraction of ``import numpy`` and ``piezo beam``
+pays for the FE model only (``benchmarks/bench_startup.py``; tests/design/test_cli_startup.py
+pins the contract).
 """
 
 from __future__ import annotations
@@ -22,13 +28,20 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     _add_identification_commands(subparsers)
 
 
+# the model reductions of ident.fe.beam.REDUCTIONS (not imported here: --help stays light;
+# tests/ident/test_beam_cli.py checks they agree)
+REDUCTIONS = ("guyan", "serep", "none")
+
+
+def _g6(value: float) -> str:
+    return f"{value:.6g}"
+
+
 # ---------------------------------------------------------------------------------------------
 # Beam model commands (piezo beam)
 # ---------------------------------------------------------------------------------------------
 def _add_beam_commands(subparsers: argparse._SubParsersAction) -> None:
     """``piezo beam``."""
-    from ident.fe.beam import REDUCTIONS
-
     p = subparsers.add_parser(
         "beam",
         help="build the a-priori FE model of a beam description",
@@ -52,28 +65,35 @@ def _add_beam_commands(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_beam(args: argparse.Namespace) -> int:
     """``piezo beam BEAM.toml [-o MODEL]``: summary on stdout, model file written atomically."""
-    from ident.fe.beam import build_fe, build_model, frequency_table, patch_table
+    from ident.fe.beam import PATCH_COLUMNS, build_fe, build_model, patch_rows
     from ident.fe.description import load_description
+    from ident.fe.reduction import normal_modes
+    from ident.foundation.text import text_table
 
     if args.frequencies < 1:
         raise InputError(f"--frequencies must be at least 1, got {args.frequencies}")
     description = load_description(args.description)
     fe = build_fe(description)
     model = build_model(description, reduction=args.reduction)
-    freqs = frequency_table(model, n_modes=min(args.frequencies, model.n_dof))
-    patches = patch_table(fe)
+    modes = normal_modes(model.M, model.K, n_modes=min(args.frequencies, model.n_dof))
+    # frequency_table and patch_table, printed without importing pandas (fast start)
+    freqs = text_table(["mode", "omega [rad/s]", "f [Hz]"],
+                       [[i + 1, float(w), float(f)]
+                        for i, (w, f) in enumerate(zip(modes.omega, modes.f, strict=True))],
+                       float_format=_g6)
+    patches = [[row[c] for c in PATCH_COLUMNS] for row in patch_rows(fe)]
+    dof_labels, recovery_labels = model.dof_labels or (), model.recovery_labels or ()
     lines = [
         f"beam: {description.source} ({description.name or 'unnamed'}), "
         f"length {description.length:g} m, {fe.n_elements} elements, {fe.n_nodes} nodes",
         f"DOFs: {fe.n_dof} physical (free), {model.n_dof} in the model "
-        f"({args.reduction}: {', '.join(model.dof_labels)})",
+        f"({args.reduction}: {', '.join(dof_labels)})",
         f"sensors: {model.n_sensors}, actuators: {model.n_actuators}, "
-        f"recovered outputs: {len(model.recovery_labels)}",
+        f"recovered outputs: {len(recovery_labels)}",
         "patches:",
-        patches.to_string(index=False, float_format=lambda v: f"{v:.6g}") if len(patches)
-        else "  (none)",
+        text_table(PATCH_COLUMNS, patches, float_format=_g6) if patches else "  (none)",
         "frequencies:",
-        freqs.to_string(index=False, float_format=lambda v: f"{v:.6g}"),
+        freqs,
     ]
     if args.output:
         model.save(args.output)  # atomic: a temporary file renamed over the target
@@ -207,7 +227,7 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_repair)
 
 
-def _progress(total: int, desc: str):
+def _progress(total: int | None, desc: str):
     """A tqdm bar on stderr (silent when stderr is not a terminal)."""
     from tqdm import tqdm
 
@@ -357,6 +377,8 @@ def _cmd_modes(args: argparse.Namespace) -> int:
         from ident.foundation.figures import figure_png, new_figure
         from ident.modal.plots import plot_stabilization
 
+        if res.stabilization is None:  # lscf and era always keep their sweep
+            raise TypeError(f"{args.method} returned no stabilization diagram")
         fig = new_figure((8.0, 5.0))
         plot_stabilization(res.stabilization, frf=frf, modes=res, ax=fig.add_subplot())
         figure_png(fig, args.plot)

@@ -7,7 +7,7 @@ made) and returns what it drew.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -77,7 +77,7 @@ def plot_sweep(
     lines = []
     for value, part in groups:
         best = part.groupby(x)[y].max()
-        label = None if by is None else f"{by} = {value:.4g}"
+        label = None if by is None else f"{by} = {cast(float, value):.4g}"
         (line,) = ax.plot(best.index.to_numpy(), best.to_numpy(), marker=".", label=label)
         lines.append(line)
     ax.set_xlabel(x)
@@ -98,14 +98,14 @@ def plot_robustness(table: pd.DataFrame, *, bins: int = 40, ax: Axes | None = No
     """
     ax = axes(ax, figsize=_FIGSIZE)
     z = table["min zeta [-]"].to_numpy(float)
-    _, _, bars = ax.hist(z, bins=bins, color="tab:blue", alpha=0.8)
+    _, _, bars = ax.hist(z, bins=bins, color="tab:blue", alpha=0.8)  # histtype "bar"
     ax.axvline(0.0, color="tab:red", lw=1)
     unstable = int(np.sum(z < 0))
     ax.set_xlabel("least closed-loop damping ratio zeta [-]")
     ax.set_ylabel("samples")
     ax.set_title(f"{len(z)} samples, {unstable} unstable", fontsize=9)
     ax.grid(True, alpha=0.3)
-    return bars
+    return cast("BarContainer", bars)
 
 
 def plot_spillover(result: SpilloverResult, *, n_modes: int | None = None,

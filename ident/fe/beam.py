@@ -28,10 +28,9 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
-import pandas as pd
 import scipy.sparse
 
 from ident.fe.description import POSITION_RTOL, BeamDescription, Patch
@@ -47,7 +46,11 @@ from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 __all__ = [
+    "PATCH_COLUMNS",
     "REDUCTIONS",
     "BeamFE",
     "PatchPlacement",
@@ -57,6 +60,7 @@ __all__ = [
     "build_model",
     "frequency_table",
     "hermite_shape",
+    "patch_rows",
     "patch_table",
 ]
 
@@ -741,6 +745,28 @@ def _provenance(d: BeamDescription, fe: BeamFE, reduction: str, n_modes: int | N
 # ---------------------------------------------------------------------------------------------
 # Tables
 # ---------------------------------------------------------------------------------------------
+PATCH_COLUMNS = ("name", "role", "surface", "x_a [m]", "x_b [m]", "nodes", "k_s [V s/rad]",
+                 "k_d [N m/V]")
+
+
+def patch_rows(fe: BeamFE) -> list[dict[str, Any]]:
+    """One dict per patch, keyed by :data:`PATCH_COLUMNS` (see :func:`patch_table`).
+
+    Plain Python values (str, float), for callers that print without pandas.
+    """
+    rows = []
+    for pl in fe.placements:
+        p = pl.patch
+        rows.append({
+            "name": p.name, "role": p.role, "surface": p.surface,
+            "x_a [m]": float(fe.x[pl.node_a]), "x_b [m]": float(fe.x[pl.node_b]),
+            "nodes": f"{pl.node_a}-{pl.node_b}",
+            "k_s [V s/rad]": float(np.mean(pl.k_s)) if pl.k_s is not None else math.nan,
+            "k_d [N m/V]": float(np.mean(pl.k_d)) if pl.k_d is not None else math.nan,
+        })
+    return rows
+
+
 def patch_table(fe: BeamFE) -> pd.DataFrame:
     """One row per patch: role, extent, nodes and constants.
 
@@ -748,23 +774,15 @@ def patch_table(fe: BeamFE) -> pd.DataFrame:
     ``k_s [V s/rad]``, ``k_d [N m/V]`` (the element average for a non-uniform section; NaN where
     the patch has no sensor or actuator).
     """
-    rows = []
-    for pl in fe.placements:
-        p = pl.patch
-        rows.append({
-            "name": p.name, "role": p.role, "surface": p.surface,
-            "x_a [m]": fe.x[pl.node_a], "x_b [m]": fe.x[pl.node_b],
-            "nodes": f"{pl.node_a}-{pl.node_b}",
-            "k_s [V s/rad]": float(np.mean(pl.k_s)) if pl.k_s is not None else np.nan,
-            "k_d [N m/V]": float(np.mean(pl.k_d)) if pl.k_d is not None else np.nan,
-        })
-    columns = ["name", "role", "surface", "x_a [m]", "x_b [m]", "nodes", "k_s [V s/rad]",
-               "k_d [N m/V]"]
-    return pd.DataFrame(rows, columns=columns)
+    import pandas as pd
+
+    return pd.DataFrame(patch_rows(fe), columns=list(PATCH_COLUMNS))
 
 
 def frequency_table(model: StructuralModel, *, n_modes: int | None = None) -> pd.DataFrame:
     """Undamped natural frequencies of a model: columns ``mode``, ``omega [rad/s]``, ``f [Hz]``."""
+    import pandas as pd
+
     modes = normal_modes(model.M, model.K, n_modes=n_modes)
     return pd.DataFrame({
         "mode": np.arange(1, modes.omega.size + 1),
