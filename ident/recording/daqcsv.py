@@ -9,7 +9,7 @@ The expected layout, as written by most acquisition front ends::
     ...
 
 Units go in brackets or parentheses after the name (``acc1 (m/s^2)``) and must be in the
-vocabulary of :data:`ident.recording.UNITS`; the time column is in ``s``, ``ms`` or ``us``.
+vocabulary of :data:`ident.foundation.units.UNITS`; the time column is in ``s``, ``ms`` or ``us``.
 The file is read in chunks (memory bounded by one chunk); each chunk is checked for NaN, for
 missing fields and for a uniform time axis ``t0 + k / fs``. The sample rate is taken from a
 ``sample_rate`` comment or from the caller, else estimated from the first chunk and rounded to
@@ -31,7 +31,8 @@ import numpy as np
 import pandas as pd
 
 from ident.foundation.errors import InputError
-from ident.recording.writer import ChannelInfo, UnitError, normalize_unit
+from ident.foundation.units import UnitError, normalize_unit
+from ident.recording.writer import ChannelInfo
 
 __all__ = ["CSVError", "CSVFile", "iter_csv", "read_csv_header"]
 

@@ -40,9 +40,10 @@ from pyuff.datasets.dataset_2411 import _extract2411
 
 from ident.foundation.atomic import atomic_output
 from ident.foundation.errors import InputError
+from ident.foundation.units import UnitError, normalize_unit
 from ident.modal.extraction import ModalResult
 from ident.modal.frf import FRFData
-from ident.recording.writer import ChannelInfo, Recording, UnitError, normalize_unit
+from ident.recording.writer import ChannelInfo, Recording
 
 __all__ = [
     "DIRECTIONS",

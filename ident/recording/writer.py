@@ -79,6 +79,7 @@ except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
+from ident.foundation.units import QUANTITIES, UNITS, normalize_unit
 from ident.foundation.validation import check_choice
 from ident.modal.extraction import ModalResult
 
@@ -86,10 +87,8 @@ __all__ = [
     "DESCRIPTOR_ENCODING",
     "PROFILE",
     "PROFILE_VERSION",
-    "QUANTITIES",
     "RAW_ENCODING",
     "ROLES",
-    "UNITS",
     "AttachmentInfo",
     "ChannelInfo",
     "Recording",
@@ -101,11 +100,8 @@ __all__ = [
     "TimeGroupInfo",
     "TimeGroupWriter",
     "TruncatedRecordingError",
-    "UnitError",
     "add_to_recording",
-    "normalize_unit",
     "repair_recording",
-    "unit_quantity",
 ]
 
 PROFILE = "piezo-modal-test"
@@ -119,27 +115,6 @@ MAGIC = b"\x89MCAP0\r\n"
 ROLES = ("reference", "response")
 TIME_DTYPES = ("float32", "float64")
 
-#: Units understood in channel maps (and their physical quantity). Aliases map to these.
-UNITS: Mapping[str, str] = MappingProxyType({
-    "m": "displacement", "mm": "displacement", "um": "displacement",
-    "m/s": "velocity", "mm/s": "velocity",
-    "m/s^2": "acceleration", "g": "acceleration",
-    "rad": "rotation", "rad/s": "angular velocity", "rad/s^2": "angular acceleration",
-    "N": "force", "kN": "force", "N m": "moment",
-    "V": "voltage", "mV": "voltage",
-    "Pa": "pressure", "m/m": "strain", "ustrain": "strain",
-    "A": "current", "C": "charge", "pC": "charge",
-    "-": "dimensionless",
-})
-QUANTITIES = tuple(sorted(set(UNITS.values())))
-_UNIT_ALIASES = MappingProxyType({
-    "m/s2": "m/s^2", "m/s**2": "m/s^2", "m/s²": "m/s^2", "m s^-2": "m/s^2", "ms^-2": "m/s^2",
-    "µm": "um", "μm": "um", "mm/s2": None, "rad/s2": "rad/s^2", "rad/s²": "rad/s^2",
-    "nm": None, "Nm": "N m", "N*m": "N m", "N.m": "N m", "volt": "V", "volts": "V",
-    "newton": "N", "µstrain": "ustrain", "μstrain": "ustrain", "microstrain": "ustrain",
-    "1": "-", "": None, "none": None,
-})
-
 
 class RecordingError(InputError):
     """A recording cannot be read or written: not a recording, corrupt, or inconsistent."""
@@ -147,34 +122,6 @@ class RecordingError(InputError):
 
 class TruncatedRecordingError(RecordingError):
     """A recording was cut off mid-write: it has no footer or summary (see repair_recording)."""
-
-
-class UnitError(InputError):
-    """A unit outside the vocabulary :data:`UNITS`."""
-
-
-def normalize_unit(unit: str, *, where: str = "unit") -> str:
-    """The canonical spelling of ``unit`` (``"m/s2"`` -> ``"m/s^2"``).
-
-    Raises
-    ------
-    UnitError
-        The unit is not in :data:`UNITS` (the message lists the known units).
-    """
-    u = str(unit).strip()
-    if u in UNITS:
-        return u
-    alias = _UNIT_ALIASES.get(u, _UNIT_ALIASES.get(u.lower(), False))
-    if isinstance(alias, str):
-        return alias
-    raise UnitError(
-        f"{where}: unknown unit {unit!r}; known units: {', '.join(UNITS)}"
-    )
-
-
-def unit_quantity(unit: str) -> str:
-    """The physical quantity measured in ``unit`` (after :func:`normalize_unit`)."""
-    return UNITS[normalize_unit(unit)]
 
 
 # ---------------------------------------------------------------------------------------------

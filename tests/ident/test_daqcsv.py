@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ident.foundation.units import UnitError
 from ident.recording.daqcsv import iter_csv, read_csv_header
-from ident.recording.writer import UnitError
 
 FS = 25600.0
 

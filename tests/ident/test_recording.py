@@ -12,6 +12,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
+from ident.foundation.units import UnitError, normalize_unit
 from ident.modal.extraction import ModalResult
 from ident.modal.frf import FRFData
 from ident.recording.writer import (
@@ -21,9 +22,7 @@ from ident.recording.writer import (
     RecordingWriter,
     TestSetup,
     TruncatedRecordingError,
-    UnitError,
     add_to_recording,
-    normalize_unit,
     repair_recording,
 )
 
