@@ -39,7 +39,8 @@ from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
-from ident.modal.extraction import ModalResult, modes_from_state_space
+from ident.modal.extraction import modes_from_state_space
+from ident.recording.datasets import ModalResult
 from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
 
 __all__ = ["EXCITATIONS", "SimulatedTest", "TestSystem", "simulate_test"]

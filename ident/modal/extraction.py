@@ -37,26 +37,21 @@ Vibration* 37(8) (2003) 14-21.
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from types import MappingProxyType
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from ident.foundation.atomic import atomic_write_text
 from ident.foundation.errors import InputError
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
-from ident.modal.frf import FRFData
+from ident.recording.datasets import FRFData, ModalResult
 
 __all__ = [
     "METHODS",
     "STATUS_LABELS",
-    "ModalResult",
     "PoleCluster",
     "SelectionCriteria",
     "StabilizationDiagram",
@@ -257,210 +252,6 @@ class StabilizationDiagram:
                 w = abs(p)
                 rows.append((n, w / (2 * np.pi), -p.real / w, STATUS_LABELS[s]))
         return pd.DataFrame(rows, columns=["order", "f [Hz]", "zeta [-]", "status"])
-
-
-_QUALITY_DOC = MappingProxyType({
-    "mpc": "modal phase collinearity of phi [-]",
-    "n_stable": "number of stable poles in the mode's cluster [-]",
-    "f_scatter": "relative standard deviation of f over the cluster [-]",
-    "zeta_scatter": "relative standard deviation of zeta over the cluster [-]",
-    "mac_consistency": "smallest MAC of the cluster's vectors with the selected one [-]",
-    "rank1_error": "second over first singular value of the residue matrix [-]",
-})
-
-
-@dataclass(frozen=True, eq=False)
-class ModalResult:
-    """Identified modes, sorted by frequency.
-
-    Attributes
-    ----------
-    lam : (n_modes,) ndarray of complex
-        Complex eigenvalues [1/s], ``Im(lam) > 0`` (one of each conjugate pair).
-    phi : (n_dof, n_modes) ndarray of complex
-        Mode shapes at the measured DOFs, each scaled so that its largest component is 1.
-    dof_labels : tuple of str
-        The DOF of each row of ``phi`` (the channel map's DOF labels of the responses).
-    L : (n_modes, m) ndarray of complex or None
-        Participation factors at the references: the residue matrix of mode r is
-        ``R_r = phi[:, r] L[r]^T`` (units of the FRF times 1/s), so the scaling is kept.
-    input_labels : tuple of str
-        The references of ``L``.
-    quality : mapping of str to (n_modes,) ndarray
-        Quality indicators (see ``ModalResult.QUALITY``), for weighting in later steps.
-    method : str
-        ``"lscf"``, ``"era"``, ``"model"``, ``"uff55"``, ...
-    options : mapping
-        JSON-serializable settings and results of the extraction (band, orders, fit error).
-    source : str
-        What the modes were extracted from.
-    stabilization : StabilizationDiagram or None
-        The sweep behind the selection (not stored in files).
-    """
-
-    lam: np.ndarray
-    phi: np.ndarray
-    dof_labels: tuple[str, ...] | None = None
-    L: np.ndarray | None = None
-    input_labels: tuple[str, ...] | None = None
-    quality: Mapping[str, np.ndarray] = field(default_factory=dict)
-    method: str = "unknown"
-    options: Mapping[str, Any] = field(default_factory=dict)
-    source: str = ""
-    stabilization: StabilizationDiagram | None = None
-
-    QUALITY = _QUALITY_DOC
-
-    def __post_init__(self) -> None:
-        lam = as_float_array(self.lam, "lam", ndim=1, allow_complex=True).astype(complex)
-        n = lam.size
-        phi = as_float_array(self.phi, "phi", shape=(None, n), allow_complex=True).astype(complex)
-        order = np.lexsort((lam.real, np.abs(lam)))
-        lam, phi = lam[order], phi[:, order]
-        labels = self.dof_labels
-        labels = (
-            tuple(f"dof{i + 1}" for i in range(phi.shape[0]))
-            if labels is None else tuple(str(s) for s in labels)
-        )
-        if len(labels) != phi.shape[0]:
-            raise ShapeError(f"dof_labels must have {phi.shape[0]} entries, got {len(labels)}")
-        L = None
-        inputs: tuple[str, ...] = ()
-        if self.L is not None:
-            L = as_float_array(self.L, "L", shape=(n, None), allow_complex=True).astype(complex)
-            L = L[order]
-            inputs = (
-                tuple(f"x{i + 1}" for i in range(L.shape[1]))
-                if self.input_labels is None else tuple(str(s) for s in self.input_labels)
-            )
-            if len(inputs) != L.shape[1]:
-                raise ShapeError(f"input_labels must have {L.shape[1]} entries, got {len(inputs)}")
-            L.setflags(write=False)
-        quality = {}
-        for key, val in dict(self.quality).items():
-            arr = as_float_array(val, f"quality[{key!r}]", shape=(n,))[order]
-            arr.setflags(write=False)
-            quality[str(key)] = arr
-        for arr in (lam, phi):
-            arr.setflags(write=False)
-        object.__setattr__(self, "lam", lam)
-        object.__setattr__(self, "phi", phi)
-        object.__setattr__(self, "dof_labels", labels)
-        object.__setattr__(self, "L", L)
-        object.__setattr__(self, "input_labels", inputs)
-        object.__setattr__(self, "quality", quality)
-        object.__setattr__(self, "options", dict(self.options))
-
-    # ------------------------------------------------------------------ derived
-    @property
-    def n_modes(self) -> int:
-        """Number of modes."""
-        return self.lam.size
-
-    @property
-    def omega(self) -> np.ndarray:
-        """Undamped natural frequencies ``|lam|`` [rad/s]."""
-        return np.abs(self.lam)
-
-    @property
-    def f(self) -> np.ndarray:
-        """Undamped natural frequencies ``|lam| / (2 pi)`` [Hz]."""
-        return self.omega / (2.0 * np.pi)
-
-    @property
-    def zeta(self) -> np.ndarray:
-        """Damping ratios ``-Re(lam) / |lam|`` [-]."""
-        return -self.lam.real / np.abs(self.lam)
-
-    def band(self, fmin: float | None = None, fmax: float | None = None) -> ModalResult:
-        """The modes with ``fmin <= f <= fmax`` [Hz]."""
-        keep = np.ones(self.n_modes, dtype=bool)
-        if fmin is not None:
-            keep &= self.f >= fmin
-        if fmax is not None:
-            keep &= self.f <= fmax
-        return ModalResult(
-            lam=self.lam[keep], phi=self.phi[:, keep], dof_labels=self.dof_labels,
-            L=None if self.L is None else self.L[keep], input_labels=self.input_labels or None,
-            quality={k: v[keep] for k, v in self.quality.items()}, method=self.method,
-            options=self.options, source=self.source,
-        )
-
-    # ------------------------------------------------------------------ tables and files
-    def to_dataframe(self, *, shapes: bool = True) -> pd.DataFrame:
-        """One row per mode, sorted by frequency, units in the column names.
-
-        Columns: ``mode``, ``f [Hz]``, ``omega [rad/s]``, ``zeta [-]``, ``Re lam [1/s]``,
-        ``Im lam [1/s]``, the quality indicators (``<name> [-]``) and, with ``shapes``,
-        ``Re phi <dof> [-]`` and ``Im phi <dof> [-]`` for every DOF.
-        """
-        cols: dict[str, Any] = {
-            "mode": np.arange(1, self.n_modes + 1),
-            "f [Hz]": self.f,
-            "omega [rad/s]": self.omega,
-            "zeta [-]": self.zeta,
-            "Re lam [1/s]": self.lam.real,
-            "Im lam [1/s]": self.lam.imag,
-        }
-        for key, val in self.quality.items():
-            cols[f"{key} [-]"] = val
-        if shapes:
-            for i, dof in enumerate(self.dof_labels):
-                cols[f"Re phi {dof} [-]"] = self.phi[i].real
-                cols[f"Im phi {dof} [-]"] = self.phi[i].imag
-        return pd.DataFrame(cols)
-
-    def to_csv(self, path: str | os.PathLike[str], *, shapes: bool = True) -> Path:
-        """Write :meth:`to_dataframe` as CSV (floats in full precision), atomically."""
-        text = self.to_dataframe(shapes=shapes).to_csv(index=False, float_format="%.17g")
-        atomic_write_text(path, text)
-        return Path(path)
-
-    def to_dict(self) -> dict:
-        """A JSON-serializable form (floats kept bit for bit by ``repr``)."""
-        return {
-            "lam": [[float(v.real), float(v.imag)] for v in self.lam],
-            "phi_re": self.phi.real.tolist(),
-            "phi_im": self.phi.imag.tolist(),
-            "dof_labels": list(self.dof_labels),
-            "L_re": None if self.L is None else self.L.real.tolist(),
-            "L_im": None if self.L is None else self.L.imag.tolist(),
-            "input_labels": list(self.input_labels),
-            "quality": {k: v.tolist() for k, v in self.quality.items()},
-            "method": self.method,
-            "options": self.options,
-            "source": self.source,
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> ModalResult:
-        """Inverse of :meth:`to_dict`."""
-        try:
-            lam = np.array([complex(a, b) for a, b in d["lam"]], dtype=complex)
-            n = lam.size
-            phi = np.array(d["phi_re"], dtype=float).reshape(-1, n) + 1j * np.array(
-                d["phi_im"], dtype=float
-            ).reshape(-1, n)
-            L = None
-            if d.get("L_re") is not None:
-                L = np.array(d["L_re"], dtype=float).reshape(n, -1) + 1j * np.array(
-                    d["L_im"], dtype=float
-                ).reshape(n, -1)
-            return cls(
-                lam=lam, phi=phi, dof_labels=d["dof_labels"], L=L,
-                input_labels=d.get("input_labels") or None,
-                quality={k: np.array(v, dtype=float) for k, v in d.get("quality", {}).items()},
-                method=d.get("method", "unknown"), options=d.get("options", {}),
-                source=d.get("source", ""),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"not a modal result record: {exc}") from exc
-
-    def residues(self) -> np.ndarray:
-        """Residue matrices ``R_r = phi_r L_r^T``, shape ``(n_modes, n_dof, m)``."""
-        if self.L is None:
-            raise InputError("this modal result has no participation factors L")
-        return np.einsum("or,ri->roi", self.phi, self.L)
 
 
 def modes_from_state_space(

@@ -26,13 +26,13 @@ Wiley, 2010.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ident.foundation.errors import InputError
-from ident.foundation.validation import ShapeError, as_float_array, check_choice, check_labels
+from ident.foundation.validation import ShapeError, as_float_array, check_choice
+from ident.recording.datasets import FRFData
 
 if TYPE_CHECKING:
     from ident.recording.writer import Recording
@@ -42,7 +42,6 @@ _WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponenti
 __all__ = [
     "ESTIMATORS",
     "WINDOWS",
-    "FRFData",
     "WelchAverager",
     "detect_impacts",
     "estimate_frf",
@@ -52,146 +51,6 @@ __all__ = [
 
 WINDOWS = ("hann", "rectangular", "exponential")
 ESTIMATORS = ("H1", "H2")
-
-
-@dataclass(frozen=True, eq=False)
-class FRFData:
-    """A set of frequency response functions with their frequency axis.
-
-    Attributes
-    ----------
-    f : (n_f,) ndarray
-        Frequency axis [Hz], strictly increasing.
-    H : (n_f, l, m) ndarray of complex
-        ``H[k, o, i]``: response ``o`` per reference ``i`` at ``f[k]`` (units ``output/input``).
-    coherence : (n_f, l) ndarray or None
-        Multiple coherence of each response with all references, in [0, 1].
-    outputs, inputs : tuple of str
-        Channel names of the responses (length l) and the references (length m).
-    output_dofs, input_dofs : tuple of str
-        DOF labels (location and direction) of the responses and references.
-    output_units, input_units : tuple of str
-        Units of the responses and the references.
-    estimator : str
-        ``"H1"``, ``"H2"``, or where the FRFs came from (``"imported"``, ``"model"``).
-    window : str
-        Window of the estimate (``"hann"``, ``"rectangular"``, ``"exponential"``, ``"unknown"``).
-    window_decay : float
-        Decay rate ``1/tau`` [1/s] of an exponential window (0 otherwise). Every pole of ``H`` is
-        shifted by ``-window_decay``; modal extraction adds it back.
-    n_averages : int
-        Number of segments averaged (0 when unknown).
-    fs : float or None
-        Sample rate of the time data [Hz].
-    nperseg : int or None
-        Segment length [samples].
-    source : str
-        Where the FRFs were estimated from (a time group, a file name).
-    """
-
-    f: np.ndarray
-    H: np.ndarray
-    coherence: np.ndarray | None = None
-    outputs: tuple[str, ...] | None = None
-    inputs: tuple[str, ...] | None = None
-    output_dofs: tuple[str, ...] | None = None
-    input_dofs: tuple[str, ...] | None = None
-    output_units: tuple[str, ...] | None = None
-    input_units: tuple[str, ...] | None = None
-    estimator: str = "unknown"
-    window: str = "unknown"
-    window_decay: float = 0.0
-    n_averages: int = 0
-    fs: float | None = None
-    nperseg: int | None = None
-    source: str = ""
-    extra: dict = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        f = as_float_array(self.f, "f", ndim=1)
-        H = as_float_array(self.H, "H", ndim=3, allow_complex=True).astype(np.complex128)
-        if H.shape[0] != f.size:
-            raise ShapeError(f"H must have {f.size} frequency lines (as f), got shape {H.shape}")
-        if f.size > 1 and np.any(np.diff(f) <= 0):
-            raise InputError("f must be strictly increasing")
-        _, l, m = H.shape
-        coh = None
-        if self.coherence is not None:
-            coh = as_float_array(self.coherence, "coherence", shape=(f.size, l))
-            coh.setflags(write=False)
-        for arr in (f, H):
-            arr.setflags(write=False)
-        object.__setattr__(self, "f", f)
-        object.__setattr__(self, "H", H)
-        object.__setattr__(self, "coherence", coh)
-        outputs = check_labels(self.outputs, "outputs", l, "y")
-        inputs = check_labels(self.inputs, "inputs", m, "x")
-        object.__setattr__(self, "outputs", outputs)
-        object.__setattr__(self, "inputs", inputs)
-        object.__setattr__(
-            self, "output_dofs", check_labels(self.output_dofs or outputs, "output_dofs", l, "")
-        )
-        object.__setattr__(
-            self, "input_dofs", check_labels(self.input_dofs or inputs, "input_dofs", m, "")
-        )
-        for name, n in (("output_units", l), ("input_units", m)):
-            units = tuple(str(u) for u in (getattr(self, name) or ("",) * n))
-            if len(units) != n:
-                raise ShapeError(f"{name} must have {n} entries, got {len(units)}")
-            object.__setattr__(self, name, units)
-        decay = float(self.window_decay)
-        if not np.isfinite(decay) or decay < 0:
-            raise InputError(f"window_decay must be finite and >= 0 [1/s], got {decay}")
-        object.__setattr__(self, "window_decay", decay)
-        object.__setattr__(self, "n_averages", int(self.n_averages))
-        object.__setattr__(self, "extra", dict(self.extra))
-
-    @property
-    def omega(self) -> np.ndarray:
-        """Frequency axis in rad/s."""
-        return 2.0 * np.pi * self.f
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of responses ``l``."""
-        return self.H.shape[1]
-
-    @property
-    def n_inputs(self) -> int:
-        """Number of references ``m``."""
-        return self.H.shape[2]
-
-    def band(self, fmin: float | None = None, fmax: float | None = None) -> FRFData:
-        """The FRFs restricted to ``fmin <= f <= fmax`` [Hz]."""
-        keep = np.ones(self.f.size, dtype=bool)
-        if fmin is not None:
-            keep &= self.f >= fmin
-        if fmax is not None:
-            keep &= self.f <= fmax
-        if keep.sum() < 2:
-            raise InputError(
-                f"the band fmin={fmin} Hz, fmax={fmax} Hz keeps fewer than 2 of the "
-                f"{self.f.size} lines from {self.f[0]:g} to {self.f[-1]:g} Hz"
-            )
-        return self.replace(
-            f=self.f[keep],
-            H=self.H[keep],
-            coherence=None if self.coherence is None else self.coherence[keep],
-        )
-
-    def replace(self, **changes) -> FRFData:
-        """A copy with the given fields replaced (validated again)."""
-        names = (
-            "f", "H", "coherence", "outputs", "inputs", "output_dofs", "input_dofs",
-            "output_units", "input_units", "estimator", "window", "window_decay", "n_averages",
-            "fs", "nperseg", "source", "extra",
-        )
-        unknown = set(changes) - set(names)
-        if unknown:
-            raise TypeError(f"unknown FRFData fields: {sorted(unknown)}")
-        values = {k: getattr(self, k) for k in names}
-        values.update(changes)
-        return FRFData(**values)
 
 
 def _window(kind: str, n: int, fs: float, exponential_end: float) -> tuple[np.ndarray, float]:

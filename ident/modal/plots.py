@@ -17,8 +17,8 @@ from matplotlib.lines import Line2D
 
 from ident.foundation.atomic import atomic_write_bytes
 from ident.foundation.errors import InputError
-from ident.modal.extraction import STATUS_LABELS, ModalResult, StabilizationDiagram
-from ident.modal.frf import FRFData
+from ident.modal.extraction import STATUS_LABELS, StabilizationDiagram
+from ident.recording.datasets import FRFData, ModalResult
 
 __all__ = ["plot_coherence", "plot_frf", "plot_stabilization", "save_figure"]
 

@@ -4,8 +4,8 @@ Eigenvalues and mode shapes do not fix the scale of a mode: every mode of ``(M, 
 multiplied by its own factor ``s_r`` without changing them, and with it the modal mass and the
 response to the actuators (``B = -M^-1 K_D``). A design on the model needs that response, and
 the FRFs from the actuators measure it: the residue of mode ``r`` at the measured outputs and
-references is ``R_r = phi_r L_r^T`` (:class:`ident.modal.ModalResult`). This module rescales each
-mode of an identified model so that its residues match the measured ones:
+references is ``R_r = phi_r L_r^T`` (:class:`ident.recording.datasets.ModalResult`). This module
+rescales each mode of an identified model so that its residues match the measured ones:
 
 .. math::
 
@@ -42,7 +42,7 @@ import scipy.linalg
 
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
-from ident.modal.extraction import ModalResult
+from ident.recording.datasets import ModalResult
 
 __all__ = ["ModalScaling", "scale_to_residues"]
 

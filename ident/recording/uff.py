@@ -41,8 +41,7 @@ from pyuff.datasets.dataset_2411 import _extract2411
 from ident.foundation.atomic import atomic_output
 from ident.foundation.errors import InputError
 from ident.foundation.units import UnitError, normalize_unit
-from ident.modal.extraction import ModalResult
-from ident.modal.frf import FRFData
+from ident.recording.datasets import FRFData, ModalResult
 from ident.recording.writer import ChannelInfo, Recording
 
 __all__ = [

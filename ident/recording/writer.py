@@ -71,7 +71,6 @@ from mcap.records import (
 from mcap.stream_reader import breakup_chunk
 
 from ident.foundation.atomic import atomic_output
-from ident.modal.frf import FRFData
 
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
     from zlib_ng.zlib_ng import crc32 as _crc32
@@ -81,7 +80,7 @@ from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.units import QUANTITIES, UNITS, normalize_unit
 from ident.foundation.validation import check_choice
-from ident.modal.extraction import ModalResult
+from ident.recording.datasets import FRFData, ModalResult, TimeData
 
 __all__ = [
     "DESCRIPTOR_ENCODING",
@@ -96,7 +95,6 @@ __all__ = [
     "RecordingWriter",
     "RepairReport",
     "TestSetup",
-    "TimeData",
     "TimeGroupInfo",
     "TimeGroupWriter",
     "TruncatedRecordingError",
@@ -1120,47 +1118,6 @@ class TimeGroupInfo:
     def duration(self) -> float:
         """Length of the record ``n_samples / fs`` [s]."""
         return self.n_samples / self.fs
-
-
-@dataclass(frozen=True, eq=False)
-class TimeData:
-    """Samples read from a time group.
-
-    Attributes
-    ----------
-    data : (n, c) ndarray
-        Samples (stored dtype), one column per channel.
-    channels : tuple of str
-    fs : float
-        Sample rate [Hz].
-    t0 : float
-        Time of the group's sample 0 [s].
-    start : int
-        Index in the group of the first row.
-    group : str
-    units : tuple of str
-        Unit of each channel.
-    """
-
-    data: np.ndarray
-    channels: tuple[str, ...]
-    fs: float
-    t0: float
-    start: int
-    group: str
-    units: tuple[str, ...] = ()
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times ``t0 + k / fs`` [s] (never accumulated)."""
-        return self.t0 + (self.start + np.arange(self.data.shape[0])) / self.fs
-
-    def column(self, name: str) -> np.ndarray:
-        """The samples of channel ``name``."""
-        try:
-            return self.data[:, self.channels.index(name)]
-        except ValueError:
-            raise InputError(f"no channel {name!r} in {self.channels}") from None
 
 
 @dataclass(frozen=True)

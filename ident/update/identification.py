@@ -41,9 +41,10 @@ from ident.foundation.errors import InputError
 from ident.foundation.provenance import file_sha256, package_version
 from ident.foundation.validation import check_choice
 from ident.modal.expansion import coordinates_from_outputs
-from ident.modal.extraction import ModalResult, extract_modes, real_normal_shapes
-from ident.modal.frf import FRFData, frf_from_recording
+from ident.modal.extraction import extract_modes, real_normal_shapes
+from ident.modal.frf import frf_from_recording
 from ident.modal.scaling import ModalScaling, scale_to_residues
+from ident.recording.datasets import FRFData, ModalResult
 from ident.recording.writer import Recording
 from ident.update.equation_error import UpdateResult, UpdateTables, update_model, update_tables
 

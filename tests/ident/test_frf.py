@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ident.modal.frf import FRFData, WelchAverager, detect_impacts, estimate_frf
+from ident.modal.frf import WelchAverager, detect_impacts, estimate_frf
+from ident.recording.datasets import FRFData
 
 FS = 1000.0
 N = 512

@@ -8,7 +8,6 @@ import pytest
 
 from ident.modal.extraction import (
     STATUS_LABELS,
-    ModalResult,
     SelectionCriteria,
     era,
     extract_modes,
@@ -18,7 +17,7 @@ from ident.modal.extraction import (
     modes_from_state_space,
     mpc,
 )
-from ident.modal.frf import FRFData
+from ident.recording.datasets import FRFData, ModalResult
 
 # A 3-DOF chain with non-proportional damping (a damper to ground at DOF 1 only): complex modes.
 M = np.diag([1.0, 2.0, 1.5])

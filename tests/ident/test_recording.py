@@ -13,8 +13,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
 from ident.foundation.units import UnitError, normalize_unit
-from ident.modal.extraction import ModalResult
-from ident.modal.frf import FRFData
+from ident.recording.datasets import FRFData, ModalResult
 from ident.recording.writer import (
     ChannelInfo,
     Recording,

@@ -64,7 +64,7 @@ def test_scaling_needs_actuator_residues(truth):
 
 def test_channel_units_are_converted_before_scaling(truth):
     """The same test recorded in mm/s and m/s^2 gives the same B (was silently 1000x off)."""
-    from ident.modal.extraction import ModalResult
+    from ident.recording.datasets import ModalResult
     from ident.update.identification import _to_si_rates
 
     modes = TestSystem.from_model(truth, sensors=False).modes()  # velocities in m/s, refs in V
