@@ -34,9 +34,10 @@ import numpy as np
 import pandas as pd
 
 import ident.foundation.atomic
-import ident.recording.writer
+import ident.recording.mcap
+from ident.recording.setup import ChannelInfo, TestSetup
 from ident.recording.uff import write_uff58
-from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
+from ident.recording.writer import RecordingWriter
 
 CHUNK = 1 << 16
 
@@ -170,17 +171,17 @@ def main(argv=None) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_ingest_") as tmp:
         d = Path(tmp)
-        real_fsync, real_crc = ident.foundation.atomic.os.fsync, ident.recording.writer._crc32
+        real_fsync, real_crc = ident.foundation.atomic.os.fsync, ident.recording.mcap._crc32
 
         def without_fsync(fn, crc=real_crc):
             def run(path: Path) -> None:
                 ident.foundation.atomic.os.fsync = lambda fd: None  # the writer's own cost
-                ident.recording.writer._crc32 = crc
+                ident.recording.mcap._crc32 = crc
                 try:
                     fn(path)
                 finally:
                     ident.foundation.atomic.os.fsync = real_fsync
-                    ident.recording.writer._crc32 = real_crc
+                    ident.recording.mcap._crc32 = real_crc
             return run
 
         mcap = lambda p: _mcap_write(p, data, args.fs)  # noqa: E731
@@ -224,7 +225,7 @@ def main(argv=None) -> int:
                 p.unlink(missing_ok=True)
     table = pd.DataFrame(rows, columns=["step", "input", "throughput [MB/s of samples]",
                                         "vs np.save [-]", "notes"])
-    crc = ident.recording.writer._crc32.__module__
+    crc = ident.recording.mcap._crc32.__module__
     print(f"{args.channels} channels x {args.fs:g} Hz x {args.seconds:g} s float32 = {mb:.1f} MB"
           f" of samples; best of {args.repeat} for the array rows; chunk CRC-32 from {crc}\n")
     print(table.to_markdown(index=False, floatfmt=".2f"))

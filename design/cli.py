@@ -358,7 +358,7 @@ def _validate_channels(
     the measured channels' units (label to unit); raises ValueError naming the option (and what
     to pass) when a channel is not in the recording's time group.
     """
-    from ident.recording.writer import Recording
+    from ident.recording.reader import Recording
 
     with Recording(recording) as rec:
         g = rec.group(args.group)

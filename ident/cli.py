@@ -236,7 +236,7 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from ident.recording.writer import Recording
+    from ident.recording.reader import Recording
 
     with Recording(args.recording) as rec:
         s = rec.setup
@@ -302,7 +302,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_frf(args: argparse.Namespace) -> int:
     from ident.modal.frf import frf_from_recording
-    from ident.recording.writer import Recording, add_to_recording
+    from ident.recording.reader import Recording
+    from ident.recording.repair import add_to_recording
 
     with Recording(args.recording) as rec:
         frf = frf_from_recording(
@@ -330,7 +331,8 @@ def _cmd_frf(args: argparse.Namespace) -> int:
 
 def _cmd_modes(args: argparse.Namespace) -> int:
     from ident.modal.extraction import era, lscf
-    from ident.recording.writer import Recording, add_to_recording
+    from ident.recording.reader import Recording
+    from ident.recording.repair import add_to_recording
 
     with Recording(args.recording) as rec:
         frf = rec.read_frf(args.frf)
@@ -366,8 +368,8 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_uff(args: argparse.Namespace) -> int:
+    from ident.recording.reader import Recording
     from ident.recording.uff import export_uff
-    from ident.recording.writer import Recording
 
     with Recording(args.recording) as rec:
         groups = [] if args.only == "frf" else (args.group or list(rec.groups))
@@ -381,7 +383,7 @@ def _cmd_export_uff(args: argparse.Namespace) -> int:
 
 
 def _cmd_repair(args: argparse.Namespace) -> int:
-    from ident.recording.writer import repair_recording
+    from ident.recording.repair import repair_recording
 
     report = repair_recording(args.recording, args.output)
     state = "complete (nothing was cut off)" if report.complete else (

@@ -41,7 +41,8 @@ from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.modal.extraction import modes_from_state_space
 from ident.recording.datasets import ModalResult
-from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
+from ident.recording.setup import ChannelInfo, TestSetup
+from ident.recording.writer import RecordingWriter
 
 __all__ = ["EXCITATIONS", "SimulatedTest", "TestSystem", "simulate_test"]
 

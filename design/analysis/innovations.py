@@ -592,7 +592,7 @@ def innovations_from_recording(
         The result and the measured outputs ``(N, p)`` of ``measured`` (for
         :func:`virtual_sensing_table`).
     """
-    from ident.recording.writer import Recording
+    from ident.recording.reader import Recording
 
     if not isinstance(model, StructuralModel):
         raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")

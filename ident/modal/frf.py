@@ -35,7 +35,7 @@ from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.recording.datasets import FRFData
 
 if TYPE_CHECKING:
-    from ident.recording.writer import Recording
+    from ident.recording.reader import Recording
 
 _WINDOWS = {"burst": "rectangular", "chirp": "rectangular", "impact": "exponential"}
 

@@ -32,7 +32,7 @@ import pandas as pd
 
 from ident.foundation.errors import InputError
 from ident.foundation.units import UnitError, normalize_unit
-from ident.recording.writer import ChannelInfo
+from ident.recording.setup import ChannelInfo
 
 __all__ = ["CSVError", "CSVFile", "iter_csv", "read_csv_header"]
 

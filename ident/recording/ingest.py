@@ -24,8 +24,9 @@ from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
 from ident.recording.daqcsv import iter_csv, read_csv_header
+from ident.recording.setup import ChannelInfo, TestSetup
 from ident.recording.uff import UFFFile, read_uff
-from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
+from ident.recording.writer import RecordingWriter
 
 __all__ = ["FORMATS", "detect_format", "ingest", "load_channel_map"]
 

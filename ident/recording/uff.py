@@ -42,7 +42,8 @@ from ident.foundation.atomic import atomic_output
 from ident.foundation.errors import InputError
 from ident.foundation.units import UnitError, normalize_unit
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.writer import ChannelInfo, Recording
+from ident.recording.reader import Recording
+from ident.recording.setup import ChannelInfo
 
 __all__ = [
     "DIRECTIONS",

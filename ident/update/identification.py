@@ -45,7 +45,7 @@ from ident.modal.extraction import extract_modes, real_normal_shapes
 from ident.modal.frf import frf_from_recording
 from ident.modal.scaling import ModalScaling, scale_to_residues
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.writer import Recording
+from ident.recording.reader import Recording
 from ident.update.equation_error import UpdateResult, UpdateTables, update_model, update_tables
 
 __all__ = ["Identification", "identification_report", "identify"]

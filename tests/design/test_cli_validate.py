@@ -15,7 +15,7 @@ from design.cli import main
 from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
 from ident.foundation.provenance import file_sha256, package_version
-from ident.recording.writer import ChannelInfo
+from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # Table 6, no control

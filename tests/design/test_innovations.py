@@ -20,7 +20,7 @@ from design.analysis.innovations import (
 )
 from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
-from ident.recording.writer import ChannelInfo
+from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # Table 6, no control

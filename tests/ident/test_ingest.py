@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from ident.recording.ingest import detect_format, ingest, load_channel_map
+from ident.recording.reader import Recording
 from ident.recording.uff import write_uff58
-from ident.recording.writer import Recording
 
 FS = 2048.0
 

@@ -14,16 +14,11 @@ from mcap.writer import Writer as McapWriter
 
 from ident.foundation.units import UnitError, normalize_unit
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.writer import (
-    ChannelInfo,
-    Recording,
-    RecordingError,
-    RecordingWriter,
-    TestSetup,
-    TruncatedRecordingError,
-    add_to_recording,
-    repair_recording,
-)
+from ident.recording.profile import RecordingError, TruncatedRecordingError
+from ident.recording.reader import Recording
+from ident.recording.repair import add_to_recording, repair_recording
+from ident.recording.setup import ChannelInfo, TestSetup
+from ident.recording.writer import RecordingWriter
 
 NAMES = ("force", "acc1", "acc2")
 

@@ -9,7 +9,7 @@ import pytest
 import pyuff
 
 from design.cli import main
-from ident.recording.writer import Recording
+from ident.recording.reader import Recording
 from ident.virtual_test import TestSystem
 
 

@@ -11,6 +11,7 @@ import pytest
 import pyuff
 
 from ident.recording.ingest import ingest
+from ident.recording.reader import Recording
 from ident.recording.uff import (
     UFFValues,
     export_uff,
@@ -19,7 +20,6 @@ from ident.recording.uff import (
     snap_increment,
     write_uff58,
 )
-from ident.recording.writer import Recording
 
 FS = 25600.0
 N = 3001  # odd on purpose: not a multiple of the values per line or of a block

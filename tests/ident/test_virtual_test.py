@@ -14,7 +14,7 @@ import pytest
 from ident.fe.model import StructuralModel
 from ident.modal.extraction import lscf, mac
 from ident.modal.frf import estimate_frf
-from ident.recording.writer import Recording
+from ident.recording.reader import Recording
 from ident.virtual_test import TestSystem, simulate_test
 
 

@@ -1,0 +1,421 @@
+"""Reading a recording through its index: :class:`Recording`.
+
+Reads seek to the chunks that hold the requested blocks; a recording cut off before its summary
+is refused with :class:`~ident.recording.profile.TruncatedRecordingError` (its complete blocks are
+recovered by :func:`~ident.recording.repair.repair_recording`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import struct
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel
+
+from ident.foundation.atomic import atomic_output
+from ident.foundation.errors import InputError
+from ident.recording.datasets import FRFData, ModalResult, TimeData
+from ident.recording.mcap import _check_structure
+from ident.recording.profile import (
+    PROFILE,
+    PROFILE_VERSION,
+    RecordingError,
+    TruncatedRecordingError,
+    _block_log_time,
+    _dtype_from_json,
+)
+from ident.recording.setup import TestSetup
+
+__all__ = ["AttachmentInfo", "Recording", "TimeGroupInfo"]
+
+@dataclass(frozen=True)
+class TimeGroupInfo:
+    """A time group of a recording.
+
+    Attributes
+    ----------
+    name : str
+    channels : tuple of str
+    fs : float
+        Sample rate [Hz].
+    t0 : float
+        Time of sample 0 [s].
+    dtype : str
+        Stored sample type (``"float32"`` or ``"float64"``).
+    n_samples : int
+    block_length : int
+        Samples per block (the last one may be shorter).
+    topic : str
+    """
+
+    name: str
+    channels: tuple[str, ...]
+    fs: float
+    t0: float
+    dtype: str
+    n_samples: int
+    block_length: int
+    topic: str
+
+    @property
+    def duration(self) -> float:
+        """Length of the record ``n_samples / fs`` [s]."""
+        return self.n_samples / self.fs
+
+
+@dataclass(frozen=True)
+class AttachmentInfo:
+    """An attached file: name, media type, size [bytes], SHA-256 and role (``"original"``)."""
+
+    name: str
+    media_type: str
+    size: int
+    sha256: str
+    role: str
+    offset: int
+
+
+class Recording:
+    """Read a recording through its index.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Raises
+    ------
+    TruncatedRecordingError
+        The file was cut off mid-write (no footer/summary): use :func:`repair_recording`.
+    RecordingError
+        Not an MCAP file, not of this profile, or corrupt.
+
+    Notes
+    -----
+    Use as a context manager (or call :meth:`close`). Reads seek to the chunks that hold the
+    requested blocks (chunk index of the summary); chunk CRCs are checked.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise RecordingError(f"recording {self.path} does not exist")
+        self._fh = open(self.path, "rb")  # closed by close() or on a failed open
+        try:
+            self._open()
+        except BaseException:
+            self._fh.close()
+            raise
+
+    def _open(self) -> None:
+        _check_structure(self._fh, self.path)
+        self._fh.seek(0)
+        try:
+            self._reader = SeekingReader(self._fh, validate_crcs=True)
+            header = self._reader.get_header()
+            summary = self._reader.get_summary()
+            metadata = list(self._reader.iter_metadata())
+        except (McapError, struct.error, ValueError, UnicodeDecodeError) as exc:
+            raise RecordingError(f"{self.path} is corrupt: {exc}") from exc
+        if header.profile != PROFILE:
+            raise RecordingError(
+                f"{self.path} is an MCAP file but not a {PROFILE} recording "
+                f"(profile {header.profile!r})"
+            )
+        if summary is None:
+            raise TruncatedRecordingError(f"{self.path} has no summary; run 'piezo repair'")
+        self._summary = summary
+        meta: dict[str, list[dict[str, str]]] = {}
+        for m in metadata:
+            meta.setdefault(m.name, []).append(m.metadata)
+        try:
+            rec = meta["piezo.recording"][0]
+            if rec["version"] != PROFILE_VERSION:
+                raise RecordingError(
+                    f"{self.path} has recording profile version {rec['version']}, this program "
+                    f"reads version {PROFILE_VERSION}"
+                )
+            self.log_time_offset_ns = int(rec["log_time_offset_ns"])
+            self.provenance = json.loads(rec.get("provenance", "{}"))
+            self.setup = TestSetup.from_dict(json.loads(meta["piezo.setup"][0]["json"]))
+        except (KeyError, IndexError, json.JSONDecodeError, TypeError) as exc:
+            raise RecordingError(f"{self.path} lacks a readable setup record ({exc})") from exc
+        counts = {g["name"]: int(g["n_samples"]) for g in meta.get("piezo.group", [])}
+        groups = {}
+        self._topics: dict[str, Channel] = {}
+        for ch in summary.channels.values():
+            self._topics[ch.topic] = ch
+            if not ch.topic.startswith("/time/"):
+                continue
+            name = ch.metadata["group"]
+            desc = json.loads(summary.schemas[ch.schema_id].data)
+            if name not in counts:
+                raise TruncatedRecordingError(
+                    f"{self.path}: time group {name!r} was never closed; run 'piezo repair'"
+                )
+            groups[name] = TimeGroupInfo(
+                name=name, channels=tuple(desc["channels"]), fs=float(ch.metadata["fs"]),
+                t0=float(ch.metadata["t0"]), dtype=np.dtype(desc["dtype"]).name,
+                n_samples=counts[name], block_length=int(ch.metadata["block_length"]),
+                topic=ch.topic,
+            )
+        self.groups: Mapping[str, TimeGroupInfo] = MappingProxyType(groups)
+        originals = {o["name"]: o for o in meta.get("piezo.original", [])}
+        self.attachments = tuple(
+            AttachmentInfo(
+                name=a.name, media_type=a.media_type, size=a.data_size,
+                sha256=originals.get(a.name, {}).get("sha256", ""),
+                role=originals.get(a.name, {}).get("role", ""), offset=a.offset,
+            )
+            for a in summary.attachment_indexes
+        )
+
+    # ------------------------------------------------------------------ context
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+    # ------------------------------------------------------------------ listing
+    @property
+    def frf_names(self) -> tuple[str, ...]:
+        """Names of the FRF sets (topics ``/frf/<name>``)."""
+        return tuple(t[len("/frf/"):] for t in self._topics if t.startswith("/frf/"))
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        """Names of the mode sets (topics ``/modes/<name>``)."""
+        return tuple(t[len("/modes/"):] for t in self._topics if t.startswith("/modes/"))
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Number of messages per topic."""
+        counts = self._summary.statistics.channel_message_counts if self._summary.statistics else {}
+        return {ch.topic: counts.get(cid, 0) for cid, ch in self._summary.channels.items()}
+
+    def group(self, name: str | None = None) -> TimeGroupInfo:
+        """The time group ``name`` (or the only one)."""
+        if name is None:
+            if len(self.groups) != 1:
+                raise InputError(
+                    f"{self.path} has {len(self.groups)} time groups {sorted(self.groups)}; "
+                    "name one"
+                )
+            return next(iter(self.groups.values()))
+        if name not in self.groups:
+            raise InputError(f"{self.path} has no time group {name!r} ({sorted(self.groups)})")
+        return self.groups[name]
+
+    # ------------------------------------------------------------------ time data
+    def _sample_range(self, g: TimeGroupInfo, t_start, t_stop, start, stop) -> tuple[int, int]:
+        if (t_start is not None or t_stop is not None) and (start is not None or stop is not None):
+            raise InputError("give a time range (t_start, t_stop) or a sample range, not both")
+        k0, k1 = 0 if start is None else int(start), g.n_samples if stop is None else int(stop)
+        if t_start is not None:
+            # first k with t0 + k / fs >= t_start, evaluated as the returned times are
+            k = max(0, math.ceil((float(t_start) - g.t0) * g.fs) - 1)
+            while g.t0 + k / g.fs < t_start:
+                k += 1
+            k0 = k
+        if t_stop is not None:
+            k = max(0, math.ceil((float(t_stop) - g.t0) * g.fs) - 1)
+            while g.t0 + k / g.fs < t_stop:
+                k += 1
+            k1 = k
+        k0, k1 = max(0, min(k0, g.n_samples)), max(0, min(k1, g.n_samples))
+        return k0, max(k0, k1)
+
+    def iter_time(
+        self,
+        group: str | None = None,
+        *,
+        channels: Sequence[str] | None = None,
+        t_start: float | None = None,
+        t_stop: float | None = None,
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Iterator[TimeData]:
+        """Stream the samples of a group block by block, trimmed to the exact range.
+
+        Parameters
+        ----------
+        group : str, optional
+            Group name (default: the only group).
+        channels : sequence of str, optional, keyword-only
+            Channels to return (default all), in this order.
+        t_start, t_stop : float, optional, keyword-only
+            Time range ``[t_start, t_stop)`` [s]: samples with ``t0 + k / fs`` in it.
+        start, stop : int, optional, keyword-only
+            Sample index range ``[start, stop)`` instead.
+        """
+        g = self.group(group)
+        cols = self._columns(g, channels)
+        k0, k1 = self._sample_range(g, t_start, t_stop, start, stop)
+        if k1 <= k0:
+            return
+        L = g.block_length
+        j0, j1 = k0 // L, (k1 - 1) // L
+        first = _block_log_time(self.log_time_offset_ns, g.t0, g.fs, j0 * L)
+        last = _block_log_time(self.log_time_offset_ns, g.t0, g.fs, j1 * L)
+        units = tuple(self.setup.channel(g.channels[c]).unit for c in cols)
+        expected = j0
+        try:
+            for _, _, msg in self._reader.iter_messages(
+                topics=[g.topic], starting_at=first, ending_at=last
+            ):
+                if msg.sequence != expected:
+                    raise RecordingError(
+                        f"{self.path}: group {g.name!r} block {expected} is missing "
+                        f"(found block {msg.sequence})"
+                    )
+                block = np.frombuffer(msg.data, dtype=np.dtype(g.dtype).newbyteorder("<"))
+                block = block.reshape(-1, len(g.channels))
+                b0 = msg.sequence * L
+                lo, hi = max(k0 - b0, 0), min(k1 - b0, block.shape[0])
+                yield TimeData(data=block[lo:hi, cols], channels=tuple(g.channels[c] for c in cols),
+                               fs=g.fs, t0=g.t0, start=b0 + lo, group=g.name, units=units)
+                expected += 1
+        except (McapError, struct.error) as exc:
+            raise RecordingError(f"{self.path} is corrupt: {exc}") from exc
+        except ValueError as exc:  # CRC validation errors of the mcap reader
+            if isinstance(exc, RecordingError):
+                raise
+            raise RecordingError(f"{self.path} is corrupt: {exc}") from exc
+        if expected != j1 + 1:
+            raise RecordingError(f"{self.path}: group {g.name!r} blocks {expected}..{j1} missing")
+
+    def read_time(
+        self,
+        group: str | None = None,
+        *,
+        channels: Sequence[str] | None = None,
+        t_start: float | None = None,
+        t_stop: float | None = None,
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> TimeData:
+        """All samples of a group (or a range of it) in one array; see :meth:`iter_time`."""
+        g = self.group(group)
+        cols = self._columns(g, channels)
+        k0, k1 = self._sample_range(g, t_start, t_stop, start, stop)
+        out = np.empty((k1 - k0, len(cols)), dtype=np.dtype(g.dtype))
+        for piece in self.iter_time(group, channels=channels, t_start=t_start, t_stop=t_stop,
+                                    start=start, stop=stop):
+            out[piece.start - k0:piece.start - k0 + piece.data.shape[0]] = piece.data
+        names = tuple(g.channels[c] for c in cols)
+        return TimeData(data=out, channels=names, fs=g.fs, t0=g.t0, start=k0, group=g.name,
+                        units=tuple(self.setup.channel(n).unit for n in names))
+
+    def _columns(self, g: TimeGroupInfo, channels: Sequence[str] | None) -> list[int]:
+        if channels is None:
+            return list(range(len(g.channels)))
+        out = []
+        for c in channels:
+            if c not in g.channels:
+                raise InputError(f"group {g.name!r} has no channel {c!r} ({list(g.channels)})")
+            out.append(g.channels.index(c))
+        return out
+
+    # ------------------------------------------------------------------ FRFs and modes
+    def _single(self, topic: str):
+        if topic not in self._topics:
+            raise InputError(f"{self.path} has no topic {topic}")
+        try:
+            for schema, channel, msg in self._reader.iter_messages(topics=[topic]):
+                return schema, channel, msg
+        except (McapError, struct.error, ValueError) as exc:
+            raise RecordingError(f"{self.path} is corrupt: {exc}") from exc
+        raise RecordingError(f"{self.path}: topic {topic} has no message")
+
+    def _pick(self, names: tuple[str, ...], name: str | None, kind: str) -> str:
+        if name is not None:
+            if name not in names:
+                raise InputError(f"{self.path} has no {kind} {name!r} (it has {list(names)})")
+            return name
+        if len(names) != 1:
+            raise InputError(f"{self.path} has {len(names)} {kind} sets {list(names)}; name one")
+        return names[0]
+
+    def read_frf(self, name: str | None = None) -> FRFData:
+        """The FRF set ``name`` (or the only one)."""
+        name = self._pick(self.frf_names, name, "FRF")
+        schema, channel, msg = self._single(f"/frf/{name}")
+        desc = json.loads(schema.data)
+        arr = np.frombuffer(msg.data, dtype=_dtype_from_json(desc["dtype"]))
+        info = json.loads(channel.metadata["info"])
+        return FRFData(
+            f=arr["f"].copy(), H=arr["H"].copy(),
+            coherence=arr["coherence"].copy() if "coherence" in arr.dtype.names else None,
+            **{k: info[k] for k in ("outputs", "inputs", "output_dofs", "input_dofs",
+                                    "output_units", "input_units", "estimator", "window",
+                                    "window_decay", "n_averages", "fs", "nperseg", "source")},
+            extra=info.get("extra", {}),
+        )
+
+    def read_modes(self, name: str | None = None) -> ModalResult:
+        """The mode set ``name`` (or the only one)."""
+        name = self._pick(self.mode_names, name, "mode")
+        _, _, msg = self._single(f"/modes/{name}")
+        return ModalResult.from_dict(json.loads(msg.data))
+
+    # ------------------------------------------------------------------ attachments
+    def attachment(self, name: str) -> AttachmentInfo:
+        """The attachment called ``name``."""
+        for a in self.attachments:
+            if a.name == name:
+                return a
+        raise InputError(f"{self.path} has no attachment {name!r}")
+
+    def iter_attachment(self, name: str, *, chunk: int = 1 << 20) -> Iterator[bytes]:
+        """Stream the bytes of an attachment (bounded memory)."""
+        a = self.attachment(name)
+        self._fh.seek(a.offset + 9 + 16)
+        n = struct.unpack("<I", self._fh.read(4))[0]
+        self._fh.seek(n, io.SEEK_CUR)
+        n = struct.unpack("<I", self._fh.read(4))[0]
+        self._fh.seek(n, io.SEEK_CUR)
+        size = struct.unpack("<Q", self._fh.read(8))[0]
+        pos = self._fh.tell()
+        left = size
+        while left:
+            self._fh.seek(pos)
+            block = self._fh.read(min(chunk, left))
+            if not block:
+                raise RecordingError(f"{self.path}: attachment {name!r} is cut short")
+            pos += len(block)
+            left -= len(block)
+            yield block
+
+    def extract_attachment(self, name: str, dest: str | os.PathLike[str]) -> Path:
+        """Write an attachment to ``dest`` (atomically), checking its SHA-256."""
+        a = self.attachment(name)
+        sha = hashlib.sha256()
+        with atomic_output(dest, "wb") as out:
+            for block in self.iter_attachment(name):
+                sha.update(block)
+                out.write(block)
+            if a.sha256 and sha.hexdigest() != a.sha256:
+                raise RecordingError(f"{self.path}: attachment {name!r} fails its SHA-256 check")
+        return Path(dest)
+
+    def attachment_sha256(self, name: str) -> str:
+        """SHA-256 of the stored bytes of an attachment (recomputed)."""
+        sha = hashlib.sha256()
+        for block in self.iter_attachment(name):
+            sha.update(block)
+        return sha.hexdigest()
