@@ -1,8 +1,10 @@
 """The MCAP container at the byte level: records, chunks with their CRC-32, summary and footer.
 
-The profile's writer emits uncompressed chunks whose CRC-32 runs on a worker thread beside the
-writes (:class:`_RunningCrc`); the reader and repair check the footer and the summary CRC
-(:func:`_check_structure`) and repair scans the data section record by record (:func:`_scan`).
+:class:`McapFileWriter` writes uncompressed chunks whose CRC-32 runs on a worker thread beside
+the writes (:class:`_RunningCrc`), then the summary and footer; the reader and repair check the
+footer and the summary CRC (:func:`_check_structure`), and repair scans the data section record
+by record (:func:`_scan`) and checks attachments (:func:`_read_attachment`). Every CRC-32 is
+``_crc32`` of this module, looked up when called (a benchmark swaps it for zlib's).
 
 References
 ----------
@@ -11,16 +13,32 @@ MCAP file format specification, https://mcap.dev/spec (records, chunks, summary,
 
 from __future__ import annotations
 
+import hashlib
 import io
 import struct
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import IO, Any
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
+from mcap.records import (
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    MessageIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
+from ident.foundation.errors import InputError
 from ident.recording.profile import RecordingError, TruncatedRecordingError
 
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
@@ -28,7 +46,7 @@ try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x fast
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
 
-__all__ = ["MAGIC"]
+__all__ = ["MAGIC", "McapFileWriter"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _CHUNK_HEADER = struct.Struct("<BQQQQIIQ")  # opcode, length, start, end, size, crc, len(""), len
@@ -81,6 +99,213 @@ class _RunningCrc:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+class McapFileWriter:
+    """The records of one MCAP file, in order: magic and header; schemas, channels, metadata and
+    attachments between uncompressed chunks of messages; data end, summary, footer and magic.
+
+    Keeps the indexes and statistics of the summary. The CRC-32 of a chunk runs on a worker
+    thread (:class:`_RunningCrc`, shut down by the owner of ``fh``); an error of that work is
+    kept in ``_failed``, and the file can then only be discarded. The base of
+    :class:`~ident.recording.writer.RecordingWriter`, which adds the profile's records.
+
+    Parameters
+    ----------
+    fh : binary file
+        Open for writing, at its start; closed by the caller.
+    path : pathlib.Path
+        The file's name in messages.
+    chunk_size : int, keyword-only
+        Target size [bytes] of the chunks (uncompressed).
+    """
+
+    def __init__(self, fh: IO[bytes], path: Path, *, chunk_size: int) -> None:
+        self.path = path
+        self._fh = fh
+        self._chunk_size = chunk_size
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._topics: dict[str, int] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._stats = Statistics(
+            message_count=0, schema_count=0, channel_count=0, attachment_count=0,
+            metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
+            channel_message_counts={},
+        )
+        self._chunk: dict[str, Any] | None = None
+        self._crc = _RunningCrc()
+        self._failed: BaseException | None = None
+
+    def _header(self, profile: str, library: str) -> None:
+        self._fh.write(MAGIC)
+        self._fh.write(_record(Header(profile=profile, library=library)))
+
+    def _fail(self, exc: BaseException) -> None:
+        """Remember an error of a write: the recording can only be discarded from now on."""
+        if self._failed is None:
+            self._failed = exc
+
+    def _crc_wait(self) -> int:
+        try:
+            return self._crc.wait()
+        except BaseException as exc:
+            self._fail(exc)
+            raise
+
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        for sid, s in self._schemas.items():
+            if s.name == name and s.encoding == encoding and s.data == data:
+                return sid
+        sid = len(self._schemas) + 1
+        schema = Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._schemas[sid] = schema
+        self._close_chunk()
+        self._fh.write(_record(schema))
+        self._stats.schema_count += 1
+        return sid
+
+    def _channel(self, topic: str, encoding: str, schema_id: int, meta: Mapping[str, str]) -> int:
+        if topic in self._topics:
+            raise InputError(f"topic {topic} already exists in {self.path}")
+        cid = len(self._channels) + 1
+        ch = Channel(id=cid, topic=topic, message_encoding=encoding, metadata=dict(meta),
+                     schema_id=schema_id)
+        self._channels[cid] = ch
+        self._topics[topic] = cid
+        self._close_chunk()
+        self._fh.write(_record(ch))
+        self._stats.channel_count += 1
+        return cid
+
+    def _metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._close_chunk()
+        offset = self._fh.tell()
+        rec = _record(Metadata(name=name, metadata=dict(data)))
+        self._fh.write(rec)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
+        self._stats.metadata_count += 1
+
+    def _attachment(self, name: str, media_type: str, size: int, src: IO[bytes]) -> str:
+        """Write an attachment record streamed from ``src``; returns the SHA-256 of its data."""
+        self._close_chunk()
+        offset = self._fh.tell()
+        nb, mb = name.encode(), media_type.encode()
+        # fields after opcode and length: log, create, name, media type, data length, data, crc
+        length = 8 + 8 + 4 + len(nb) + 4 + len(mb) + 8 + size + 4
+        head = struct.pack("<QQI", 0, 0, len(nb)) + nb + struct.pack("<I", len(mb)) + mb
+        head += struct.pack("<Q", size)
+        self._fh.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
+        self._fh.write(head)
+        crc = _crc32(head)
+        sha = hashlib.sha256()
+        copied = 0
+        while block := src.read(1 << 20):
+            copied += len(block)
+            if copied > size:
+                break
+            self._fh.write(block)
+            crc = _crc32(block, crc)
+            sha.update(block)
+        if copied != size:
+            raise RecordingError(f"attachment {name!r} changed size while being copied")
+        self._fh.write(struct.pack("<I", crc))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=9 + length, log_time=0, create_time=0, data_size=size,
+            name=name, media_type=media_type,
+        ))
+        self._stats.attachment_count += 1
+        return sha.hexdigest()
+
+    def _message(self, channel_id: int, log_time: int, sequence: int, data) -> None:
+        if sequence >= 1 << 32:
+            raise RecordingError("too many blocks in one time group (sequence overflow)")
+        if self._chunk is None:
+            start = self._fh.tell()
+            self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
+            self._chunk = {"start": start, "size": 0, "t0": log_time, "t1": log_time,
+                           "index": {}}
+            self._crc_wait()
+            self._crc.value = 0
+        c = self._chunk
+        n = len(data)
+        head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
+                                    log_time, log_time)
+        c["index"].setdefault(channel_id, []).append((log_time, c["size"]))
+        self._crc.add(head, data)
+        self._fh.write(head)
+        self._fh.write(data)
+        c["size"] += len(head) + n
+        c["t0"] = min(c["t0"], log_time)
+        c["t1"] = max(c["t1"], log_time)
+        s = self._stats
+        if s.message_count == 0:
+            s.message_start_time = log_time
+        s.message_start_time = min(s.message_start_time, log_time)
+        s.message_end_time = max(s.message_end_time, log_time)
+        s.message_count += 1
+        s.channel_message_counts[channel_id] = s.channel_message_counts.get(channel_id, 0) + 1
+        if c["size"] >= self._chunk_size:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        c = self._chunk
+        if c is None:
+            return
+        self._chunk = None
+        end = self._fh.tell()
+        self._fh.seek(c["start"])
+        self._fh.write(_CHUNK_HEADER.pack(
+            Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
+            self._crc_wait(), 0, c["size"],
+        ))
+        self._fh.seek(end)
+        index_start = end
+        offsets = {}
+        for cid, recs in c["index"].items():
+            offsets[cid] = self._fh.tell()
+            self._fh.write(_record(MessageIndex(channel_id=cid, records=recs)))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=c["t0"], message_end_time=c["t1"], chunk_start_offset=c["start"],
+            chunk_length=end - c["start"], message_index_offsets=offsets,
+            message_index_length=self._fh.tell() - index_start, compression="",
+            compressed_size=c["size"], uncompressed_size=c["size"],
+        ))
+        self._stats.chunk_count += 1
+
+    def _finish(self) -> None:
+        self._close_chunk()
+        self._fh.write(_record(DataEnd(data_section_crc=0)))
+        summary_start = self._fh.tell()
+        groups: list[tuple[int, list]] = [
+            (Opcode.SCHEMA, list(self._schemas.values())),
+            (Opcode.CHANNEL, list(self._channels.values())),
+            (Opcode.STATISTICS, [self._stats]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
+        summary = bytearray()
+        offsets = []
+        for opcode, records in groups:
+            if not records:
+                continue
+            start = summary_start + len(summary)
+            for r in records:
+                summary += _record(r)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start,
+                                         group_length=summary_start + len(summary) - start))
+        offset_start = summary_start + len(summary)
+        for o in offsets:
+            summary += _record(o)
+        crc = _crc32(summary)
+        crc = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
+        self._fh.write(summary)
+        self._fh.write(_record(Footer(summary_start=summary_start,
+                                      summary_offset_start=offset_start, summary_crc=crc)))
+        self._fh.write(MAGIC)
+
+
 def _check_structure(fh: IO[bytes], path: Path) -> None:
     fh.seek(0, io.SEEK_END)
     size = fh.tell()
@@ -127,3 +352,28 @@ def _scan(fh: IO[bytes], size: int) -> Iterator[tuple[int, int, int]]:
         if opcode in (Opcode.DATA_END, Opcode.FOOTER):
             return
         pos += 9 + length
+
+
+def _read_attachment(fh: IO[bytes]) -> tuple[str, str, int]:
+    """Check the attachment record whose body starts at the position of ``fh`` (CRC-32).
+
+    Returns ``(name, media_type, size)``, with ``fh`` at the first byte of the data.
+    """
+    head = fh.read(16)
+    raw_name = fh.read(struct.unpack("<I", fh.read(4))[0])
+    raw_media = fh.read(struct.unpack("<I", fh.read(4))[0])
+    size = struct.unpack("<Q", fh.read(8))[0]
+    data_pos = fh.tell()
+    crc = _crc32(head + struct.pack("<I", len(raw_name)) + raw_name
+                     + struct.pack("<I", len(raw_media)) + raw_media + struct.pack("<Q", size))
+    left = size
+    while left:
+        block = fh.read(min(1 << 20, left))
+        crc = _crc32(block, crc)
+        left -= len(block)
+    stored = struct.unpack("<I", fh.read(4))[0]
+    name = raw_name.decode()
+    if stored and stored != crc:
+        raise RecordingError(f"attachment {name!r} fails its CRC check")
+    fh.seek(data_pos)
+    return name, raw_media.decode(), size

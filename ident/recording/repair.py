@@ -25,7 +25,7 @@ from mcap.stream_reader import breakup_chunk
 
 from ident.foundation.errors import InputError
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.mcap import MAGIC, _check_structure, _crc32, _scan
+from ident.recording.mcap import MAGIC, _check_structure, _read_attachment, _scan
 from ident.recording.profile import RecordingError, TruncatedRecordingError, _topic_name
 from ident.recording.reader import Recording
 from ident.recording.setup import TestSetup
@@ -130,24 +130,8 @@ class _Copier:
 
     def _attachment(self, fh: IO[bytes]) -> None:
         w = self._writer()
-        head = fh.read(16)
-        raw_name = fh.read(struct.unpack("<I", fh.read(4))[0])
-        raw_media = fh.read(struct.unpack("<I", fh.read(4))[0])
-        size = struct.unpack("<Q", fh.read(8))[0]
-        data_pos = fh.tell()
-        crc = _crc32(head + struct.pack("<I", len(raw_name)) + raw_name
-                         + struct.pack("<I", len(raw_media)) + raw_media + struct.pack("<Q", size))
-        left = size
-        while left:
-            block = fh.read(min(1 << 20, left))
-            crc = _crc32(block, crc)
-            left -= len(block)
-        stored = struct.unpack("<I", fh.read(4))[0]
-        name = raw_name.decode()
-        if stored and stored != crc:
-            raise RecordingError(f"attachment {name!r} fails its CRC check")
-        fh.seek(data_pos)
-        w._attachment(name, raw_media.decode(), size, _Limited(fh, size))
+        name, media_type, size = _read_attachment(fh)
+        w._attachment(name, media_type, size, _Limited(fh, size))
         self.attachments.append(name)
 
 

@@ -9,42 +9,25 @@ detected by :class:`~ident.recording.reader.Recording` and its complete blocks a
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import math
 import mimetypes
 import os
 import re
-import struct
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any, Literal
 
 import numpy as np
-from mcap.opcode import Opcode
-from mcap.records import (
-    AttachmentIndex,
-    Channel,
-    ChunkIndex,
-    DataEnd,
-    Footer,
-    Header,
-    MessageIndex,
-    Metadata,
-    MetadataIndex,
-    Schema,
-    Statistics,
-    SummaryOffset,
-)
 
 from ident.foundation.atomic import atomic_output
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.mcap import _CHUNK_HEADER, _MESSAGE_HEADER, MAGIC, _crc32, _record, _RunningCrc
+from ident.recording.mcap import McapFileWriter
 from ident.recording.profile import (
     _MODES_SCHEMA,
     DESCRIPTOR_ENCODING,
@@ -267,8 +250,11 @@ def _creation_time() -> str:
     return when.isoformat(timespec="seconds")
 
 
-class RecordingWriter:
+class RecordingWriter(McapFileWriter):
     """Write a recording (streaming, atomic: a temporary file renamed over ``path`` on close).
+
+    The profile's records (setup, time groups, FRFs, modes, originals) over the MCAP layer of
+    :class:`~ident.recording.mcap.McapFileWriter`.
 
     Parameters
     ----------
@@ -311,30 +297,15 @@ class RecordingWriter:
         self.log_time_offset_ns = int(log_time_offset_ns)
         if self.log_time_offset_ns < 0:
             raise InputError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
-        self._chunk_size = int(chunk_size)
+        chunk_size = int(chunk_size)
         self._stack = contextlib.ExitStack()
-        self._fh: IO[bytes] = self._stack.enter_context(atomic_output(self.path, "wb"))
-        self._schemas: dict[int, Schema] = {}
-        self._channels: dict[int, Channel] = {}
-        self._topics: dict[str, int] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
-        self._attachment_indexes: list[AttachmentIndex] = []
-        self._metadata_indexes: list[MetadataIndex] = []
-        self._stats = Statistics(
-            message_count=0, schema_count=0, channel_count=0, attachment_count=0,
-            metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
-            channel_message_counts={},
-        )
-        self._groups: dict[str, TimeGroupWriter] = {}
-        self._chunk: dict[str, Any] | None = None
-        self._crc = _RunningCrc()
+        super().__init__(self._stack.enter_context(atomic_output(self.path, "wb")), self.path,
+                         chunk_size=chunk_size)
         self._stack.callback(self._crc.shutdown)
+        self._groups: dict[str, TimeGroupWriter] = {}
         self._done = False
-        self._failed: BaseException | None = None
         try:
-            self._fh.write(MAGIC)
-            self._fh.write(_record(Header(profile=PROFILE,
-                                          library=f"piezo-vibration/{package_version()}")))
+            self._header(PROFILE, f"piezo-vibration/{package_version()}")
             self._metadata("piezo.recording", {
                 "profile": PROFILE, "version": PROFILE_VERSION,
                 "log_time_offset_ns": str(self.log_time_offset_ns),
@@ -507,171 +478,12 @@ class RecordingWriter:
                 f"recording {self.path} is discarded after an error: {self._failed}"
             )
 
-    def _fail(self, exc: BaseException) -> None:
-        """Remember an error of a write: the recording can only be discarded from now on."""
-        if self._failed is None:
-            self._failed = exc
-
-    def _crc_wait(self) -> int:
-        try:
-            return self._crc.wait()
-        except BaseException as exc:
-            self._fail(exc)
-            raise
-
-    def _schema(self, name: str, encoding: str, data: bytes) -> int:
-        for sid, s in self._schemas.items():
-            if s.name == name and s.encoding == encoding and s.data == data:
-                return sid
-        sid = len(self._schemas) + 1
-        schema = Schema(id=sid, name=name, encoding=encoding, data=data)
-        self._schemas[sid] = schema
-        self._close_chunk()
-        self._fh.write(_record(schema))
-        self._stats.schema_count += 1
-        return sid
-
-    def _channel(self, topic: str, encoding: str, schema_id: int, meta: Mapping[str, str]) -> int:
-        if topic in self._topics:
-            raise InputError(f"topic {topic} already exists in {self.path}")
-        cid = len(self._channels) + 1
-        ch = Channel(id=cid, topic=topic, message_encoding=encoding, metadata=dict(meta),
-                     schema_id=schema_id)
-        self._channels[cid] = ch
-        self._topics[topic] = cid
-        self._close_chunk()
-        self._fh.write(_record(ch))
-        self._stats.channel_count += 1
-        return cid
-
-    def _metadata(self, name: str, data: Mapping[str, str]) -> None:
-        self._close_chunk()
-        offset = self._fh.tell()
-        rec = _record(Metadata(name=name, metadata=dict(data)))
-        self._fh.write(rec)
-        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
-        self._stats.metadata_count += 1
-
     def _attachment(self, name: str, media_type: str, size: int, src: IO[bytes],
                     role: str = "original") -> str:
-        self._close_chunk()
-        offset = self._fh.tell()
-        nb, mb = name.encode(), media_type.encode()
-        # fields after opcode and length: log, create, name, media type, data length, data, crc
-        length = 8 + 8 + 4 + len(nb) + 4 + len(mb) + 8 + size + 4
-        head = struct.pack("<QQI", 0, 0, len(nb)) + nb + struct.pack("<I", len(mb)) + mb
-        head += struct.pack("<Q", size)
-        self._fh.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
-        self._fh.write(head)
-        crc = _crc32(head)
-        sha = hashlib.sha256()
-        copied = 0
-        while block := src.read(1 << 20):
-            copied += len(block)
-            if copied > size:
-                break
-            self._fh.write(block)
-            crc = _crc32(block, crc)
-            sha.update(block)
-        if copied != size:
-            raise RecordingError(f"attachment {name!r} changed size while being copied")
-        self._fh.write(struct.pack("<I", crc))
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=offset, length=9 + length, log_time=0, create_time=0, data_size=size,
-            name=name, media_type=media_type,
-        ))
-        self._stats.attachment_count += 1
-        digest = sha.hexdigest()
+        """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record."""
+        digest = super()._attachment(name, media_type, size, src)
         self._metadata("piezo.original", {
             "name": name, "sha256": digest, "size": str(size), "media_type": media_type,
             "role": role,
         })
         return digest
-
-    def _message(self, channel_id: int, log_time: int, sequence: int, data) -> None:
-        if sequence >= 1 << 32:
-            raise RecordingError("too many blocks in one time group (sequence overflow)")
-        if self._chunk is None:
-            start = self._fh.tell()
-            self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
-            self._chunk = {"start": start, "size": 0, "t0": log_time, "t1": log_time,
-                           "index": {}}
-            self._crc_wait()
-            self._crc.value = 0
-        c = self._chunk
-        n = len(data)
-        head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
-                                    log_time, log_time)
-        c["index"].setdefault(channel_id, []).append((log_time, c["size"]))
-        self._crc.add(head, data)
-        self._fh.write(head)
-        self._fh.write(data)
-        c["size"] += len(head) + n
-        c["t0"] = min(c["t0"], log_time)
-        c["t1"] = max(c["t1"], log_time)
-        s = self._stats
-        if s.message_count == 0:
-            s.message_start_time = log_time
-        s.message_start_time = min(s.message_start_time, log_time)
-        s.message_end_time = max(s.message_end_time, log_time)
-        s.message_count += 1
-        s.channel_message_counts[channel_id] = s.channel_message_counts.get(channel_id, 0) + 1
-        if c["size"] >= self._chunk_size:
-            self._close_chunk()
-
-    def _close_chunk(self) -> None:
-        c = self._chunk
-        if c is None:
-            return
-        self._chunk = None
-        end = self._fh.tell()
-        self._fh.seek(c["start"])
-        self._fh.write(_CHUNK_HEADER.pack(
-            Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
-            self._crc_wait(), 0, c["size"],
-        ))
-        self._fh.seek(end)
-        index_start = end
-        offsets = {}
-        for cid, recs in c["index"].items():
-            offsets[cid] = self._fh.tell()
-            self._fh.write(_record(MessageIndex(channel_id=cid, records=recs)))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=c["t0"], message_end_time=c["t1"], chunk_start_offset=c["start"],
-            chunk_length=end - c["start"], message_index_offsets=offsets,
-            message_index_length=self._fh.tell() - index_start, compression="",
-            compressed_size=c["size"], uncompressed_size=c["size"],
-        ))
-        self._stats.chunk_count += 1
-
-    def _finish(self) -> None:
-        self._close_chunk()
-        self._fh.write(_record(DataEnd(data_section_crc=0)))
-        summary_start = self._fh.tell()
-        groups: list[tuple[int, list]] = [
-            (Opcode.SCHEMA, list(self._schemas.values())),
-            (Opcode.CHANNEL, list(self._channels.values())),
-            (Opcode.STATISTICS, [self._stats]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-            (Opcode.METADATA_INDEX, self._metadata_indexes),
-        ]
-        summary = bytearray()
-        offsets = []
-        for opcode, records in groups:
-            if not records:
-                continue
-            start = summary_start + len(summary)
-            for r in records:
-                summary += _record(r)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start,
-                                         group_length=summary_start + len(summary) - start))
-        offset_start = summary_start + len(summary)
-        for o in offsets:
-            summary += _record(o)
-        crc = _crc32(summary)
-        crc = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
-        self._fh.write(summary)
-        self._fh.write(_record(Footer(summary_start=summary_start,
-                                      summary_offset_start=offset_start, summary_crc=crc)))
-        self._fh.write(MAGIC)
