@@ -47,6 +47,11 @@ def normalize_unit(unit: str, *, where: str = "unit") -> str:
     ------
     UnitError
         The unit is not in :data:`UNITS` (the message lists the known units).
+
+    Examples
+    --------
+    >>> normalize_unit("m/s2"), unit_quantity("mV")
+    ('m/s^2', 'voltage')
     """
     u = str(unit).strip()
     if u in UNITS:

@@ -271,13 +271,18 @@ class RecordingWriter(McapFileWriter):
 
     Examples
     --------
-    >>> import tempfile, numpy as np
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from ident.recording import ChannelInfo, Recording, RecordingWriter, TestSetup
     >>> setup = TestSetup(channels=(ChannelInfo("f", "N", role="reference"), ChannelInfo("a", "g")))
-    >>> path = Path(tempfile.mkdtemp()) / "rec.mcap"
-    >>> with RecordingWriter(path, setup) as rec:
-    ...     g = rec.time_group("run1", ["f", "a"], fs=1000.0)
-    ...     g.write(np.zeros((100, 2)))
-    >>> Recording(path).groups["run1"].n_samples
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "rec.mcap"
+    ...     with RecordingWriter(path, setup) as rec:
+    ...         g = rec.time_group("run1", ["f", "a"], fs=1000.0)
+    ...         g.write(np.zeros((100, 2)))
+    ...     with Recording(path) as r:
+    ...         print(r.groups["run1"].n_samples)
     100
     """
 
