@@ -25,7 +25,7 @@ import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -170,7 +170,9 @@ def read_csv_header(
         seen.append(name)
         unit = normalize_unit(unit, where=f"{where}: column {name!r}")
         info = ChannelInfo(name=name, unit=unit)
-        role = "reference" if info.quantity == "force" else "response"
+        role: Literal["reference", "response"] = (
+            "reference" if info.quantity == "force" else "response"
+        )
         channels.append(ChannelInfo(name=name, unit=unit, role=role))
     try:
         probe = pd.read_csv(p, skiprows=row, header=0, nrows=probe_rows, usecols=[0],
@@ -181,10 +183,10 @@ def read_csv_header(
     if t.size < 2 or not np.all(np.isfinite(t)):
         raise CSVError(f"{where}: need at least two samples with finite times")
     if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
+        first = int(np.argmax(np.diff(t) <= 0))
         raise CSVError(
             f"{where}: non-uniform time axis: time does not increase at line "
-            f"{row + 3 + k}"
+            f"{row + 3 + first}"
         )
     source = "argument"
     if fs is None:

@@ -357,7 +357,7 @@ class ModalResult:
         for key, val in self.quality.items():
             cols[f"{key} [-]"] = val
         if shapes:
-            for i, dof in enumerate(self.dof_labels):
+            for i, dof in enumerate(self.dof_labels or ()):  # a tuple once constructed
                 cols[f"Re phi {dof} [-]"] = self.phi[i].real
                 cols[f"Im phi {dof} [-]"] = self.phi[i].imag
         return pd.DataFrame(cols)
@@ -374,10 +374,10 @@ class ModalResult:
             "lam": [[float(v.real), float(v.imag)] for v in self.lam],
             "phi_re": self.phi.real.tolist(),
             "phi_im": self.phi.imag.tolist(),
-            "dof_labels": list(self.dof_labels),
+            "dof_labels": list(self.dof_labels or ()),  # tuples once constructed
             "L_re": None if self.L is None else self.L.real.tolist(),
             "L_im": None if self.L is None else self.L.imag.tolist(),
-            "input_labels": list(self.input_labels),
+            "input_labels": list(self.input_labels or ()),
             "quality": {k: v.tolist() for k, v in self.quality.items()},
             "method": self.method,
             "options": self.options,

@@ -19,7 +19,7 @@ import struct
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -97,6 +97,12 @@ class _RunningCrc:
 
     def shutdown(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Readable(Protocol):
+    """A source of bytes: ``read(n)`` returns at most ``n`` bytes, ``b""`` at the end."""
+
+    def read(self, size: int, /) -> bytes: ...
 
 
 class McapFileWriter:
@@ -186,7 +192,7 @@ class McapFileWriter:
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
         self._stats.metadata_count += 1
 
-    def _attachment(self, name: str, media_type: str, size: int, src: IO[bytes]) -> str:
+    def _attachment(self, name: str, media_type: str, size: int, src: _Readable) -> str:
         """Write an attachment record streamed from ``src``; returns the SHA-256 of its data."""
         self._close_chunk()
         offset = self._fh.tell()

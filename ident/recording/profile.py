@@ -80,7 +80,7 @@ def _dtype_to_json(dt: np.dtype) -> Any:
         return dt.newbyteorder("<").str if dt.byteorder not in ("|",) else dt.str
     return [
         [name, _dtype_to_json(sub.base)] + ([list(sub.shape)] if sub.shape else [])
-        for name, (sub, _) in dt.fields.items()
+        for name, (sub, *_) in dt.fields.items()
     ]
 
 

@@ -360,7 +360,7 @@ class Recording:
         info = json.loads(channel.metadata["info"])
         return FRFData(
             f=arr["f"].copy(), H=arr["H"].copy(),
-            coherence=arr["coherence"].copy() if "coherence" in arr.dtype.names else None,
+            coherence=arr["coherence"].copy() if "coherence" in (arr.dtype.names or ()) else None,
             **{k: info[k] for k in ("outputs", "inputs", "output_dofs", "input_dofs",
                                     "output_units", "input_units", "estimator", "window",
                                     "window_decay", "n_averages", "fs", "nperseg", "source")},

@@ -20,7 +20,7 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Metadata, Schema
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from ident.foundation.errors import InputError
@@ -98,14 +98,14 @@ class _Copier:
         elif opcode == Opcode.CHANNEL:
             self._channel(Channel.read(stream))
         else:
-            for rec in breakup_chunk(Chunk.read(stream), validate_crc=True):
-                if not hasattr(rec, "sequence"):
+            for msg in breakup_chunk(Chunk.read(stream), validate_crc=True):
+                if not isinstance(msg, Message):
                     continue  # schemas or channels inside chunks: none in this profile
-                if rec.channel_id in self.groups:
-                    self.groups[rec.channel_id]._emit_raw(rec.sequence, rec.data)
-                elif rec.channel_id in self.other:
-                    self._writer()._message(self.other[rec.channel_id], rec.log_time,
-                                            rec.sequence, rec.data)
+                if msg.channel_id in self.groups:
+                    self.groups[msg.channel_id]._emit_raw(msg.sequence, msg.data)
+                elif msg.channel_id in self.other:
+                    self._writer()._message(self.other[msg.channel_id], msg.log_time,
+                                            msg.sequence, msg.data)
 
     def _writer(self) -> RecordingWriter:
         if self.writer is None:

@@ -111,8 +111,9 @@ class ChannelInfo:
             raise InputError(f"channel map entry has unknown keys {sorted(unknown)}")
         if "name" not in d or "unit" not in d:
             raise InputError(f"channel map entry needs 'name' and 'unit', got {dict(d)}")
-        return cls(**{k: ("" if v is None and k not in ("sensitivity",) else v)
-                      for k, v in d.items()})
+        values: dict[str, Any] = {k: ("" if v is None and k not in ("sensitivity",) else v)
+                                  for k, v in d.items()}
+        return cls(**values)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 import numpy as np
 from pyuff.datasets.dataset_15 import _extract15
@@ -163,7 +163,7 @@ def scan_uff(path: str | os.PathLike[str]) -> tuple[UFFDataset, ...]:
                 if not head[-1]:
                     raise UFFError(f"{where}: file truncated inside the header")
                 try:
-                    hdr = _extract58(b"".join(head), header_only=True)
+                    hdr: dict[str, Any] = _extract58(b"".join(head), header_only=True)
                 except Exception as exc:  # pyuff raises bare Exception
                     raise UFFError(f"{where}: corrupt header ({exc})") from None
                 data_start = fh.tell()
@@ -188,7 +188,7 @@ def scan_uff(path: str | os.PathLike[str]) -> tuple[UFFDataset, ...]:
                     break
                 lines.append(tail)
             decoder = _decoders().get(dtype_no)
-            hdr: dict[str, Any] = {}
+            hdr = {}
             if decoder is not None:
                 try:
                     hdr = decoder(b"".join(lines).decode("utf-8", errors="replace"))
@@ -322,7 +322,7 @@ class UFFValues:
         width = sum(self._widths)
         per_line = len(self._widths)
         while have < need:
-            lines = []
+            lines: list[bytes] = []
             budget = max(1, (need - have) // per_line + 1)
             while len(lines) < budget:
                 if fh.tell() >= self.dataset.data_end:
@@ -445,7 +445,7 @@ class _TimeGroup:
     fs: float
     t0: float
     n_samples: int
-    dtype: str
+    dtype: Literal["float32", "float64"]
     datasets: tuple[UFFDataset, ...]
     channels: tuple[str, ...]
 
@@ -556,7 +556,7 @@ def _time_groups(p: Path, time58: Sequence[UFFDataset], units_code: int):
         unit, quantity = _unit(h, "ordinate", where, units_code)
         name = _label(h.get("id1")) or _dof(h["rsp_node"], h["rsp_dir"])
         force = int(h.get("ordinate_spec_data_type", 0) or 0) in (9, 13)
-        role = "reference" if force else "response"
+        role: Literal["reference", "response"] = "reference" if force else "response"
         ch = ChannelInfo(
             name=name, unit=unit, quantity=quantity, role=role, location=str(int(h["rsp_node"])),
             direction=DIRECTIONS.get(int(h["rsp_dir"]), ""), attributes=_attributes(h),
@@ -580,7 +580,7 @@ def _time_groups(p: Path, time58: Sequence[UFFDataset], units_code: int):
     return channels, groups
 
 
-def _frequency_axis(p: Path, ds: UFFDataset, values: np.ndarray | None) -> np.ndarray:
+def _frequency_axis(p: Path, ds: UFFDataset, values: np.ndarray) -> np.ndarray:
     h = ds.header
     n = int(h["num_pts"])
     if int(h["abscissa_spacing"]) == 1:
@@ -633,9 +633,10 @@ def _frf_sets(p: Path, freq58: Sequence[UFFDataset], units_code: int) -> list[FR
         if all(o in s["coh"] for o in outs):
             coh = np.stack([s["coh"][o] for o in outs], axis=1)
         result.append(FRFData(
-            f=s["f"], H=H, coherence=coh, outputs=outs, inputs=refs, output_dofs=outs,
-            input_dofs=refs, output_units=[s["units"][o] for o in outs],
-            input_units=[s["units"][r] for r in refs], estimator="imported", window="unknown",
+            f=s["f"], H=H, coherence=coh, outputs=tuple(outs), inputs=tuple(refs),
+            output_dofs=tuple(outs), input_dofs=tuple(refs),
+            output_units=tuple(s["units"][o] for o in outs),
+            input_units=tuple(s["units"][r] for r in refs), estimator="imported", window="unknown",
             source=p.name,
             extra={"uff": {"ord_data_type": s["odt"], "even": s["even"], "headers": s["headers"]}},
         ))
@@ -645,7 +646,9 @@ def _frf_sets(p: Path, freq58: Sequence[UFFDataset], units_code: int) -> list[FR
 def _modes(p: Path, sets55: Sequence[UFFDataset]) -> ModalResult | None:
     if not sets55:
         return None
-    lam, shapes, labels = [], [], None
+    lam: list[complex] = []
+    shapes: list[np.ndarray] = []
+    labels: tuple[str, ...] | None = None
     for ds in sets55:
         h = ds.header
         where = f"{p}: dataset #{ds.index + 1} (55)"
@@ -661,7 +664,7 @@ def _modes(p: Path, sets55: Sequence[UFFDataset]) -> ModalResult | None:
         ndpn = int(h["n_data_per_node"])
         comps = [np.asarray(h[f"r{k + 1}"]) for k in range(ndpn)]
         dirs = ["+X", "+Y", "+Z", "+RX", "+RY", "+RZ"][:ndpn]
-        these = [f"{int(n)}{d}" for n in h["node_nums"] for d in dirs]
+        these = tuple(f"{int(n)}{d}" for n in h["node_nums"] for d in dirs)
         if labels is None:
             labels = these
         elif these != labels:
@@ -678,7 +681,7 @@ def _modes(p: Path, sets55: Sequence[UFFDataset]) -> ModalResult | None:
 def _header_lines(h: Mapping[str, Any], n_points: int, odt: int, even: bool,
                   x0: float, dx: float) -> str:
     """Records 1-11 of a dataset 58 (the field formats of pyuff's writer)."""
-    g = h.get
+    g: Callable[..., Any] = h.get
     lines = [f"{str(g('id' + str(i), 'NONE'))[:80]:<80}" for i in range(1, 6)]
     # record 6: Format(2(I5,I10),2(1X,10A1,I10,I4)); record 7: Format(3I10,3E13.5)
     rsp, ref = str(g("rsp_ent_name", "NONE"))[:10], str(g("ref_ent_name", "NONE"))[:10]
@@ -769,7 +772,7 @@ def write_uff58(
         written += block.shape[0]
         flat = block.astype(ftype, copy=False).ravel()
         if binary:
-            fh.write(memoryview(np.ascontiguousarray(flat)).cast("B"))
+            fh.write(np.ascontiguousarray(flat).data.cast("B"))
             continue
         # ASCII: the text of a float32 value is that of the value itself (no float64 digits)
         flat = np.concatenate([carry, flat.astype(np.float64)])
@@ -866,16 +869,19 @@ def _export_frf(fh: IO[bytes], frf: FRFData, binary: bool) -> None:
     df = np.diff(frf.f)
     even = bool(uff.get("even", np.allclose(df, df[0], rtol=1e-9, atol=0)))
     n = frf.f.size
-    for o, out in enumerate(frf.output_dofs):
-        for i, ref in enumerate(frf.input_dofs):
+    # tuples once FRFData is constructed
+    outputs, inputs = frf.outputs or (), frf.inputs or ()
+    output_units, input_units = frf.output_units or (), frf.input_units or ()
+    for o, out in enumerate(frf.output_dofs or ()):
+        for i, ref in enumerate(frf.input_dofs or ()):
             h = {k[len("uff."):]: v for k, v in headers.get(f"{out}|{ref}", {}).items()}
             if not h:
                 rn, rd = _dof_fields(out)
                 fn, fd = _dof_fields(ref)
-                h = {"id1": f"{frf.outputs[o]}/{frf.inputs[i]}", "rsp_node": rn, "rsp_dir": rd,
+                h = {"id1": f"{outputs[o]}/{inputs[i]}", "rsp_node": rn, "rsp_dir": rd,
                      "ref_node": fn, "ref_dir": fd, "ordinate_axis_units_lab":
-                     frf.output_units[o] or "NONE", "orddenom_axis_units_lab":
-                     frf.input_units[i] or "NONE", "abscissa_spec_data_type": 18,
+                     output_units[o] or "NONE", "orddenom_axis_units_lab":
+                     input_units[i] or "NONE", "abscissa_spec_data_type": 18,
                      "abscissa_axis_lab": "Frequency", "abscissa_axis_units_lab": "Hz"}
             h["func_type"] = 4
             y = frf.H[:, o, i]
@@ -889,7 +895,7 @@ def _export_frf(fh: IO[bytes], frf: FRFData, binary: bool) -> None:
             h = {k[len("uff."):]: v for k, v in headers.get(f"{out}|coherence", {}).items()}
             if not h:
                 rn, rd = _dof_fields(out)
-                h = {"id1": f"coherence {frf.outputs[o]}", "rsp_node": rn, "rsp_dir": rd,
+                h = {"id1": f"coherence {outputs[o]}", "rsp_node": rn, "rsp_dir": rd,
                      "abscissa_spec_data_type": 18, "abscissa_axis_lab": "Frequency",
                      "abscissa_axis_units_lab": "Hz", "ordinate_axis_units_lab": "-"}
             h["func_type"] = 6

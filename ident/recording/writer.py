@@ -18,7 +18,7 @@ import re
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
 from ident.recording.datasets import FRFData, ModalResult
-from ident.recording.mcap import McapFileWriter
+from ident.recording.mcap import McapFileWriter, _Readable
 from ident.recording.profile import (
     _MODES_SCHEMA,
     DESCRIPTOR_ENCODING,
@@ -174,7 +174,7 @@ class TimeGroupWriter:
         else:
             log_time = _block_log_time(self._owner.log_time_offset_ns, self.t0, self.fs,
                                        self._block * self.block_length)
-        self._owner._message(self._channel_id, log_time, self._block, memoryview(block).cast("B"))
+        self._owner._message(self._channel_id, log_time, self._block, block.data.cast("B"))
         self._block += 1
 
     def _emit_raw(self, sequence: int, data: bytes) -> None:
@@ -395,7 +395,7 @@ class RecordingWriter(McapFileWriter):
         if not isinstance(frf, FRFData):
             raise TypeError(f"frf must be FRFData, got {type(frf).__name__}")
         n_f, l, m = frf.H.shape
-        fields = [("f", "<f8"), ("H", "<c16", (l, m))]
+        fields: list[tuple[Any, ...]] = [("f", "<f8"), ("H", "<c16", (l, m))]
         if frf.coherence is not None:
             fields.append(("coherence", "<f8", (l,)))
         arr = np.zeros(n_f, dtype=np.dtype(fields))
@@ -404,9 +404,9 @@ class RecordingWriter(McapFileWriter):
         if frf.coherence is not None:
             arr["coherence"] = frf.coherence
         info = {
-            "outputs": list(frf.outputs), "inputs": list(frf.inputs),
-            "output_dofs": list(frf.output_dofs), "input_dofs": list(frf.input_dofs),
-            "output_units": list(frf.output_units), "input_units": list(frf.input_units),
+            "outputs": frf.outputs, "inputs": frf.inputs,  # tuples, JSON arrays
+            "output_dofs": frf.output_dofs, "input_dofs": frf.input_dofs,
+            "output_units": frf.output_units, "input_units": frf.input_units,
             "estimator": frf.estimator, "window": frf.window, "window_decay": frf.window_decay,
             "n_averages": frf.n_averages, "fs": frf.fs, "nperseg": frf.nperseg,
             "source": frf.source, "extra": _freeze_json(frf.extra, "frf.extra"),
@@ -483,7 +483,7 @@ class RecordingWriter(McapFileWriter):
                 f"recording {self.path} is discarded after an error: {self._failed}"
             )
 
-    def _attachment(self, name: str, media_type: str, size: int, src: IO[bytes],
+    def _attachment(self, name: str, media_type: str, size: int, src: _Readable,
                     role: str = "original") -> str:
         """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record."""
         digest = super()._attachment(name, media_type, size, src)
