@@ -4,7 +4,7 @@
 
 1. The "as-built" beam (``as_built_beam.toml``: the paper's beam with its patches' mass and
    stiffness and seven 1.5 g accelerometers) is Guyan-reduced to the five rotations of Table 2.
-2. Modal calibration (:func:`ident.calibration.calibrate_modes`): its stiffness and damping are
+2. Modal calibration (:func:`ident.fe.calibration.calibrate_modes`): its stiffness and damping are
    rebuilt from its own mass-normalized mode shapes with Table 6's no-control frequencies
    (375.98 ... 20,753 rad/s) and damping ratios (0.0178 ... 0.0023), so the truth has exactly
    Table 6's modes while its mass, shapes and recovery matrix are those of the as-built beam
