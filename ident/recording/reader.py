@@ -39,6 +39,7 @@ from ident.recording.setup import TestSetup
 
 __all__ = ["AttachmentInfo", "Recording", "TimeGroupInfo"]
 
+
 @dataclass(frozen=True)
 class TimeGroupInfo:
     """A time group of a recording.

@@ -33,6 +33,7 @@ from ident.recording.writer import RecordingWriter, TimeGroupWriter
 
 __all__ = ["RepairReport", "add_to_recording", "repair_recording"]
 
+
 @dataclass(frozen=True)
 class RepairReport:
     """What :func:`repair_recording` recovered.
