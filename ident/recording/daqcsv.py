@@ -9,7 +9,7 @@ The expected layout, as written by most acquisition front ends::
     ...
 
 Units go in brackets or parentheses after the name (``acc1 (m/s^2)``) and must be in the
-vocabulary of :data:`ident.recording.UNITS`; the time column is in ``s``, ``ms`` or ``us``.
+vocabulary of :data:`ident.foundation.units.UNITS`; the time column is in ``s``, ``ms`` or ``us``.
 The file is read in chunks (memory bounded by one chunk); each chunk is checked for NaN, for
 missing fields and for a uniform time axis ``t0 + k / fs``. The sample rate is taken from a
 ``sample_rate`` comment or from the caller, else estimated from the first chunk and rounded to
@@ -25,13 +25,14 @@ import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
 from ident.foundation.errors import InputError
-from ident.recording.writer import ChannelInfo, UnitError, normalize_unit
+from ident.foundation.units import UnitError, normalize_unit
+from ident.recording.setup import ChannelInfo
 
 __all__ = ["CSVError", "CSVFile", "iter_csv", "read_csv_header"]
 
@@ -169,7 +170,9 @@ def read_csv_header(
         seen.append(name)
         unit = normalize_unit(unit, where=f"{where}: column {name!r}")
         info = ChannelInfo(name=name, unit=unit)
-        role = "reference" if info.quantity == "force" else "response"
+        role: Literal["reference", "response"] = (
+            "reference" if info.quantity == "force" else "response"
+        )
         channels.append(ChannelInfo(name=name, unit=unit, role=role))
     try:
         probe = pd.read_csv(p, skiprows=row, header=0, nrows=probe_rows, usecols=[0],
@@ -180,10 +183,10 @@ def read_csv_header(
     if t.size < 2 or not np.all(np.isfinite(t)):
         raise CSVError(f"{where}: need at least two samples with finite times")
     if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
+        first = int(np.argmax(np.diff(t) <= 0))
         raise CSVError(
             f"{where}: non-uniform time axis: time does not increase at line "
-            f"{row + 3 + k}"
+            f"{row + 3 + first}"
         )
     source = "argument"
     if fs is None:
