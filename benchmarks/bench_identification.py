@@ -45,7 +45,8 @@ BEAM = ROOT / "data" / "beam" / "paper_beam.toml"
 def robustness(seeds: int, snr_db: float) -> pd.DataFrame:
     truth = truth_model()
     ex = load_paper_example()
-    At, Bt, Ct = truth.state_space()
+    truth_plant = truth.state_space()
+    At, Bt, Ct = truth_plant.A, truth_plant.B, truth_plant.C
     true = modal_properties(At)
     G_truth = optimal_output_feedback(At, Bt, Ct, ex.Q["a"], ex.R, ex.X0).G
     cl_true = modal_properties(At - Bt @ G_truth @ Ct)
@@ -56,7 +57,8 @@ def robustness(seeds: int, snr_db: float) -> pd.DataFrame:
             simulate_test(truth, snr_db=snr_db, seed=1000 + seed, **TEST).write(
                 path, dtype="float32", include_truth=False)
             model = identify(path, BEAM, **BAND).model
-            A, B, C = model.state_space()
+            plant = model.state_space()
+            A, B, C = plant.A, plant.B, plant.C
             ident = modal_properties(A)
             G = optimal_output_feedback(A, B, C, ex.Q["a"], ex.R, ex.X0).G
             cl = modal_properties(At - Bt @ G @ Ct)

@@ -222,7 +222,8 @@ def _spillover(args: argparse.Namespace) -> int:
     cases = {c.name: c for c in design.cases}
     if args.case not in cases:
         raise InputError(f"--case {args.case!r} is not in {design.source} ({', '.join(cases)})")
-    A, B, C = model.state_space()
+    plant = model.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     case = resolve_case(cases[args.case], A.shape[0], B.shape[1], C.shape[0],
                         source=design.source)
     res = optimal_output_feedback(A, B, C, case.Q, case.R, case.X0, method=case.method,

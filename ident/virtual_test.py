@@ -179,7 +179,8 @@ class TestSystem:
         recovery : bool, keyword-only
             Measure the velocities ``z' = T q'`` of the recovery DOFs (unit of ``z`` per s).
         """
-        A, B, C = model.state_space()
+        plant = model.state_space()
+        A, B, C = plant.A, plant.B, plant.C
         n = model.n_dof
         cols, inputs = [], []
         if actuators:

@@ -41,8 +41,8 @@ def workflow(shipped):
 
 def test_identified_modes_match_the_truth(shipped, workflow):
     _, _, truth = shipped
-    identified = modal_properties(workflow.identification.model.state_space()[0])
-    true = modal_properties(truth.state_space()[0])
+    identified = modal_properties(workflow.identification.model.state_space().A)
+    true = modal_properties(truth.state_space().A)
     f_err = identified["omega [rad/s]"] / true["omega [rad/s]"] - 1
     z_err = identified["zeta [-]"] / true["zeta [-]"] - 1
     # acceptance: 0.1 % and 10 % (measured on this recording: 7.4e-5 and 0.15 %)
@@ -53,7 +53,8 @@ def test_identified_modes_match_the_truth(shipped, workflow):
 def test_gain_designed_on_the_identified_model_works_on_the_truth(shipped, workflow):
     _, _, truth = shipped
     ex = load_paper_example()
-    At, Bt, Ct = truth.state_space()
+    plant = truth.state_space()
+    At, Bt, Ct = plant.A, plant.B, plant.C
     G_truth = optimal_output_feedback(At, Bt, Ct, ex.Q["a"], ex.R, ex.X0).G
     G_ident = workflow.study.results["Q(a)"].G
     on_truth = modal_properties(At - Bt @ G_ident @ Ct)
@@ -85,8 +86,8 @@ def test_modal_scaling_is_what_makes_the_design_transfer(shipped):
     rec, beam, truth = shipped
     unscaled = identify(rec, beam, **BAND, scale="none").model
     scaled = identify(rec, beam, **BAND).model
-    B_true = truth.state_space()[1]
-    err = [np.linalg.norm(m.state_space()[1] - B_true) / np.linalg.norm(B_true)
+    B_true = truth.state_space().B
+    err = [np.linalg.norm(m.state_space().B - B_true) / np.linalg.norm(B_true)
            for m in (unscaled, scaled)]
     assert err[0] > 0.1 and err[1] < 0.01  # measured: 0.26 and 2.3e-4
 

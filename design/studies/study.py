@@ -80,7 +80,8 @@ def design_study(
         A case does not fit the model, a design does not converge, or the model has no
         ``tip_label`` recovery row.
     """
-    A, B, C = model.state_space()
+    plant = model.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     n, m, r = A.shape[0], B.shape[1], C.shape[0]
     cases = tuple(resolve_case(c, n, m, r, source=design.source) for c in design.cases)
     results = {}
@@ -94,7 +95,8 @@ def design_study(
         results[case.name] = res
     damping = damping_table(A, B, C, {name: res.G for name, res in results.items()})
     x0 = pluck_state(model, tip_label=tip_label, deflection=design.tip_deflection)
-    Z = model.recovery_outputs(quantity="velocity")[[model.recovery_labels.index(tip_label)]]
+    recovery_labels = model.recovery_labels or ()  # a tuple once the model is constructed
+    Z = model.recovery_outputs(quantity="velocity")[[recovery_labels.index(tip_label)]]
     if dt is None:
         dt = min(_step(A - B @ res.G @ C) for res in results.values())
         dt = min(dt, _step(A))

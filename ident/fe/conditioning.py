@@ -113,7 +113,8 @@ def conditioned_system(
     B_star = np.diag(omega_f**2)
     G_h = np.diag(gain * omega_f / Q)  # Eq. (34)
 
-    A_s, B_s, _ = model.state_space()  # Eqs. (50-51): lower rows [-M^-1 K, -M^-1 C], -M^-1 K_D
+    plant = model.state_space()  # Eqs. (50-51): lower rows [-M^-1 K, -M^-1 C], -M^-1 K_D
+    A_s, B_s = plant.A, plant.B
     W = G_h @ S @ model.K_s  # filter input v_s' = K_s q''
 
     # q'' = -M^-1 K q - M^-1 C q' - M^-1 K_D (P v_d + u)

@@ -29,10 +29,10 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from ident.foundation.atomic import atomic_write_bytes
 from ident.foundation.errors import InputError
+from ident.foundation.statespace import StateSpace, from_second_order
 from ident.foundation.validation import as_float_array, check_choice, check_labels, check_symmetric
 
 __all__ = [
@@ -48,17 +48,6 @@ MODEL_FORMAT = "piezo-structural-model"
 MODEL_FORMAT_VERSION = 1
 
 _ARRAYS = ("M", "C", "K", "K_s", "K_D", "recovery")
-
-
-def _cho_factor(M: np.ndarray):
-    try:
-        return scipy.linalg.cho_factor(M)
-    except np.linalg.LinAlgError as exc:
-        raise InputError("M must be positive definite to form the state-space model") from exc
-
-
-def _cho_solve(factor, rhs: np.ndarray) -> np.ndarray:
-    return scipy.linalg.cho_solve(factor, rhs)
 
 
 class ModelFileError(InputError):
@@ -178,27 +167,25 @@ class StructuralModel:
         """Number of actuators ``m``."""
         return self.K_D.shape[1]
 
-    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """First-order form (A, B, C) with state ``x = (q, q')`` (Eqs. 47-52).
+    def state_space(self) -> StateSpace:
+        """First-order form with state ``x = (q, q')`` (Eqs. 47-52).
 
         Returns
         -------
-        A : (2n, 2n) ndarray
-            ``[[0, I], [-M^-1 K, -M^-1 C]]`` (Eq. 50).
-        B : (2n, m) ndarray
-            ``[[0], [-M^-1 K_D]]`` (Eq. 51; ERRATA: "K_D r" is K_D).
-        C : (r, 2n) ndarray
-            ``[0, K_s]`` (Eq. 52).
+        StateSpace
+            Continuous, ``D = 0``: ``A (2n, 2n) = [[0, I], [-M^-1 K, -M^-1 C]]`` (Eq. 50),
+            ``B (2n, m) = [[0], [-M^-1 K_D]]`` (Eq. 51; ERRATA: "K_D r" is K_D),
+            ``C (r, 2n) = [0, K_s]`` (Eq. 52). States are named by ``dof_labels`` (rates with a
+            prime), inputs by ``actuator_labels``, outputs by ``sensor_labels``; units from
+            ``units["q"]``, ``units["u"]`` and ``units["y"]``
+            (:func:`ident.foundation.statespace.from_second_order`).
         """
-        n = self.n_dof
-        factor = _cho_factor(self.M)
-        Minv_K = _cho_solve(factor, self.K)
-        Minv_C = _cho_solve(factor, self.C)
-        Minv_KD = _cho_solve(factor, self.K_D)
-        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv_K, -Minv_C]])
-        B = np.vstack([np.zeros((n, self.n_actuators)), -Minv_KD])
-        C = np.hstack([np.zeros((self.n_sensors, n)), self.K_s])
-        return A, B, C
+        return from_second_order(
+            self.M, self.C, self.K, self.K_D, self.K_s, dof_labels=self.dof_labels,
+            input_labels=self.actuator_labels, output_labels=self.sensor_labels,
+            dof_unit=self.units.get("q", ""), input_unit=self.units.get("u", ""),
+            output_unit=self.units.get("y", ""),
+        )
 
     def recovery_outputs(self, *, quantity: str = "velocity") -> np.ndarray:
         """Output matrix ``(p, 2n)`` giving the recovered physical DOFs from the state ``(q, q')``.

@@ -17,6 +17,7 @@ from ident.foundation.errors import InputError
 __all__ = [
     "ShapeError",
     "as_float_array",
+    "as_square_matrix",
     "check_choice",
     "check_labels",
     "check_positive_definite",
@@ -93,6 +94,12 @@ def as_float_array(
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} must be finite, found NaN or inf")
     return arr
+
+
+def as_square_matrix(value: Any, name: str) -> np.ndarray:
+    """:func:`as_float_array` of a square ``(n, n)`` matrix, any ``n`` (the error names it)."""
+    arr = as_float_array(value, name, ndim=2)
+    return as_float_array(arr, name, shape=(arr.shape[0], arr.shape[0]))
 
 
 def _shape_text(shape: Sequence[int | None]) -> str:

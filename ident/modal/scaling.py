@@ -115,7 +115,8 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
     """
     if modes.L is None:
         raise InputError("the measured modes carry no participation factors L (residues)")
-    A, B, _ = model.state_space()
+    plant = model.state_space()
+    A, B = plant.A, plant.B
     C_out = _output_rows(model, modes.dof_labels)
     B_in = _input_columns(model, modes.input_labels, B)
     lam, V = np.linalg.eig(A)

@@ -49,7 +49,8 @@ def files(data_dir, tmp_path_factory):
     Mp = model.M @ Phi[:, 0]
     K = model.K + (1.05**2 - 1) * w2[0] * np.outer(Mp, Mp)
     wrong = model.replace(K=0.5 * (K + K.T))
-    A, B, C = model.state_space()
+    plant = model.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     tip = model.recovery_outputs(quantity="velocity")[[model.recovery_labels.index("tip")]]
     system = TestSystem(
         A=A, B=B, C=np.vstack([C, tip]),

@@ -44,7 +44,8 @@ def recording(model, tmp_path_factory):
     which the virtual test (by design) leaves out rather than aliasing: with the default
     0.45 fs the recorded free decays would carry that truncation, which no linear model
     predicts."""
-    A, B, C = model.state_space()
+    plant = model.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     tip = model.recovery_outputs(quantity="velocity")[[model.recovery_labels.index("tip")]]
     system = TestSystem(
         A=A, B=B, C=np.vstack([C, tip]),
@@ -109,7 +110,8 @@ def test_one_frequency_5_percent_off_fails(model, recording, mode):
 def test_arrays_and_recording_give_the_same_statistics(model, recording):
     path, test = recording
     res_rec, _ = _validate(model, path)
-    A, _, C = model.state_space()
+    plant = model.state_space()
+    A, C = plant.A, plant.C
     y = test.data[:, 2:4]
     segs = free_decay_segments(test.data[:, :2], FS, frame_length=test.frame_length)
     res = innovations_test(A, C, y, dt=1 / FS, V=noise_covariance_from_snr(y, SNR_DB),
@@ -120,7 +122,7 @@ def test_arrays_and_recording_give_the_same_statistics(model, recording):
 
 
 def test_shift_mode_frequency_of_a_state_matrix(model):
-    A, _, _ = model.state_space()
+    A = model.state_space().A
     A2 = shift_mode_frequency(A, 2, 1.05)
     lam = np.sort(np.abs(np.linalg.eigvals(A)))[::2]
     lam2 = np.sort(np.abs(np.linalg.eigvals(A2)))[::2]
@@ -131,7 +133,8 @@ def test_shift_mode_frequency_of_a_state_matrix(model):
 def test_noise_free_free_decay_is_predicted_exactly(model):
     """No noise in the data, a filter tuned for 60 dB: after the first samples the innovations
     vanish relative to the signal, and the virtual tip velocity is the true one."""
-    A, _, C = model.state_space()
+    plant = model.state_space()
+    A, C = plant.A, plant.C
     dt = 1 / FS
     x0 = np.linalg.solve(model.K, model.recovery[model.recovery_labels.index("tip")])
     x = np.concatenate([x0 * 1e-3 / x0.max(), np.zeros(5)])
@@ -196,7 +199,8 @@ def test_bad_input(model, recording):
         innovations_from_recording(model, path, sensors=SENSORS[:1], references=REFERENCES,
                                    snr_db=40.0)
     with pytest.raises(ValueError, match="segments must not overlap"):
-        A, _, C = model.state_space()
+        plant = model.state_space()
+        A, C = plant.A, plant.C
         innovations_test(A, C, np.zeros((1000, 2)), dt=1e-4, V=np.eye(2),
                          segments=[(0, 600), (500, 1000)])
 

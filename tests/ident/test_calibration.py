@@ -21,7 +21,7 @@ def beam(data_dir):
 
 def test_calibrated_beam_has_table6_modes(beam):
     truth = calibrate_modes(beam, TABLE6_OMEGA, TABLE6_ZETA, note="test")
-    A, _, _ = truth.state_space()
+    A = truth.state_space().A
     lam = np.linalg.eigvals(A)
     lam = lam[lam.imag > 0]
     lam = lam[np.argsort(np.abs(lam))]

@@ -55,7 +55,8 @@ def _routing(spec, model):
 def test_coupled_system_equals_the_interconnection(model, case):
     spec = FILTERS[case]
     sys = conditioned_system(model, **{k: np.array(v) for k, v in spec.items()})
-    A_p, B_p, C_p = model.state_space()
+    plant = model.state_space()
+    A_p, B_p, C_p = plant.A, plant.B, plant.C
     A_f, B_f, C_f = _filter_blocks(spec["omega_f"], spec["Q"], spec["gain"])
     S, P = _routing(spec, model)
     # plant input u = P v_d, filter input v_s = S y: the feedback loop in block form
@@ -81,7 +82,7 @@ def test_coupled_system_equals_the_interconnection(model, case):
 def test_zero_gain_decouples(model):
     sys = conditioned_system(model, omega_f=np.array([500.0, 1500.0]), Q=np.array([2.0, 4.0]),
                              gain=np.zeros(2))
-    A_p, _, _ = model.state_space()
+    A_p = model.state_space().A
     filt = np.concatenate([np.roots([1.0, w / q, w * w]) for w, q in ((500.0, 2.0),
                                                                        (1500.0, 4.0))])
     ref = np.concatenate([np.linalg.eigvals(A_p), filt])

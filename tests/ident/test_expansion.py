@@ -108,7 +108,7 @@ def test_coordinates_from_outputs_round_trip(data_dir):
     from ident.modal.expansion import coordinates_from_outputs
 
     model = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
-    A, _, _ = model.state_space()
+    A = model.state_space().A
     lam, X = np.linalg.eig(A)
     keep = lam.imag > 0
     q = X[: model.n_dof, keep]  # complex shapes in the rotations

@@ -29,7 +29,8 @@ def test_round_trip_is_bit_exact(tmp_path):
 
 def test_state_space_matches_second_order_eigenvalues():
     m = _model(np.random.default_rng(2))
-    A, B, C = m.state_space()
+    plant = m.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     n = m.n_dof
     # Quadratic eigenvalue problem (lam^2 M + lam C + K) phi = 0 solved independently by
     # linearization with the symmetric pencil; the eigenvalues must coincide.

@@ -137,7 +137,8 @@ def test_rate_feedback_closed_loop_second_order_equals_state_space(paper):
     np.testing.assert_allclose(C_ED_r, electronic_damping(model.K_s, model.K_D, G),
                                rtol=1e-14, atol=0)
     lam_2nd = _quadratic_eigenvalues(model.M, model.C + C_ED_r, model.K)
-    A, Bm, Cm = model.state_space()
+    plant = model.state_space()
+    A, Bm, Cm = plant.A, plant.B, plant.C
     lam_ss = np.linalg.eigvals(A - Bm @ G @ Cm)  # Eq. (44), (50-52)
     nearest = np.min(np.abs(lam_ss[:, None] - lam_2nd[None, :]), axis=1)
     # two eigen-solvers on matrices with entries up to ~1e9: agreement to ~1e-10 relative

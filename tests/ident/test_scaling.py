@@ -35,20 +35,20 @@ def _rescaled(model, s):
 def test_scaling_recovers_the_true_input_matrix(truth):
     modes = TestSystem.from_model(truth).modes()  # exact residues at the actuators
     wrong = _rescaled(truth, np.array([1.3, 0.7, 2.0, 1.1, 0.5]))
-    lam_wrong = np.sort_complex(np.linalg.eigvals(wrong.state_space()[0]))
-    lam_true = np.sort_complex(np.linalg.eigvals(truth.state_space()[0]))
+    lam_wrong = np.sort_complex(np.linalg.eigvals(wrong.state_space().A))
+    lam_true = np.sort_complex(np.linalg.eigvals(truth.state_space().A))
     assert np.allclose(lam_wrong, lam_true, rtol=1e-10)  # eigendata cannot tell them apart
-    _, B_wrong, _ = wrong.state_space()
-    _, B_true, _ = truth.state_space()
+    B_wrong = wrong.state_space().B
+    B_true = truth.state_space().B
     assert np.linalg.norm(B_wrong - B_true) > 0.1 * np.linalg.norm(B_true)
     result = scale_to_residues(wrong, modes)
-    _, B, _ = result.model.state_space()
+    B = result.model.state_space().B
     # exact residues and classical damping: the scaling is exact to rounding (~1e-10 through
     # the eigen-decompositions of a model whose stiffness spans 1e8 to 1e10)
     assert np.allclose(B, B_true, rtol=1e-8, atol=1e-8 * np.abs(B_true).max())
     assert np.allclose(result.factors, [1 / 1.3, 1 / 0.7, 0.5, 1 / 1.1, 2.0], rtol=1e-8)
     assert (result.table["residue misfit after [-]"] < 1e-8).all()
-    lam = np.sort_complex(np.linalg.eigvals(result.model.state_space()[0]))
+    lam = np.sort_complex(np.linalg.eigvals(result.model.state_space().A))
     assert np.allclose(lam, lam_true, rtol=1e-10)
 
 
@@ -75,7 +75,7 @@ def test_channel_units_are_converted_before_scaling(truth):
                               L=modes.L / 1e3, input_labels=modes.input_labels)  # refs in mV
     si = _to_si_rates(as_recorded, units, ["mV"] * modes.L.shape[1], "test")
     assert np.allclose(si.phi, modes.phi, rtol=1e-12)
-    B = scale_to_residues(truth, si).model.state_space()[1]
-    assert np.allclose(B, truth.state_space()[1], rtol=1e-8, atol=1e-8 * np.abs(B).max())
+    B = scale_to_residues(truth, si).model.state_space().B
+    assert np.allclose(B, truth.state_space().B, rtol=1e-8, atol=1e-8 * np.abs(B).max())
     with pytest.raises(ValueError, match="is in 'N'; the identification takes"):
         _to_si_rates(as_recorded, ["N"] * len(units), ["V"] * 2, "test")
