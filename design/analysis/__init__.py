@@ -1,2 +1,3 @@
-"""Analysis of closed loops: damping tables, time responses, innovations tests, tables and plots.
+"""Analysis of closed loops: damping tables, mode matching, time responses, innovations tests,
+tables and plots.
 """

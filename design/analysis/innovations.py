@@ -60,7 +60,9 @@ import pandas as pd
 import scipy.linalg
 import scipy.stats
 
-from design.compensators.lqg import _scale, discrete_noise, run_kalman_filter, zoh
+from design.compensators.kalman import run_kalman_filter
+from design.solvers.balancing import balancing_scale
+from design.solvers.discretization import discrete_noise, zoh
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
 from ident.foundation.validation import as_float_array, check_positive_definite
@@ -288,7 +290,7 @@ def nis_test(nis: np.ndarray, r: int, *, alpha: float = 0.01) -> NISTest:
     nis = as_float_array(nis, "nis", ndim=1)
     alpha = _alpha(alpha)
     N = nis.size
-    lo, hi = scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], N * r) / N
+    lo, hi = np.asarray(scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], N * r)) / N
     mean = float(np.mean(nis))
     return NISTest(mean=mean, dof=int(r), n_samples=N, interval=(float(lo), float(hi)),
                    consistent=bool(lo <= mean <= hi))
@@ -350,7 +352,7 @@ def free_decay_segments(
     on = np.any(np.abs(u) > threshold * np.where(peak > 0, peak, np.inf), axis=1)
     pad = math.ceil(settle * fs)
     excited = np.zeros(N + 1, dtype=int)
-    for k in np.flatnonzero(on):  # difference array of the widened runs
+    for k in np.flatnonzero(on).tolist():  # difference array of the widened runs
         excited[max(0, k - pad)] += 1
         excited[min(N, k + pad + 1)] -= 1
     quiet = np.cumsum(excited[:N]) == 0
@@ -447,7 +449,7 @@ def innovations_test(
     skip = 2 * n if skip is None else int(skip)
     if skip < 0:
         raise InputError(f"skip must be non-negative, got {skip}")
-    d = _scale(A)
+    d = balancing_scale(A)
     D2 = np.diag(d * d)
     CD2C = np.max(np.diag(C @ D2 @ C.T))
     nu = np.full((N, r), np.nan)
@@ -599,9 +601,10 @@ def innovations_from_recording(
     if len(sensors) != model.n_sensors:
         raise InputError(f"sensors must name {model.n_sensors} channels (the model's sensors "
                          f"{model.sensor_labels}), got {len(sensors)}")
+    recovery_labels = model.recovery_labels or ()  # a tuple once the model is constructed
     measured = dict(measured or {})
     for label in measured:
-        if label not in model.recovery_labels:
+        if label not in recovery_labels:
             raise InputError(f"measured: {label!r} is not a recovery label of the model "
                              f"{model.recovery_labels}")
     if (V is None) == (snr_db is None):
@@ -618,9 +621,13 @@ def innovations_from_recording(
                                frame_length=int(frame) if frame else None)
     if not segs:
         raise InputError(f"{path}: no free decay found in the reference channels {references}")
-    A, _, C = model.state_space()
-    Vm = noise_covariance_from_snr(y, snr_db) if V is None else V
-    rows = [model.recovery_labels.index(label) for label in measured]
+    plant = model.state_space()
+    A, C = plant.A, plant.C
+    if V is not None:  # exactly one of V and snr_db is given (checked above)
+        Vm = V
+    elif snr_db is not None:
+        Vm = noise_covariance_from_snr(y, snr_db)
+    rows = [recovery_labels.index(label) for label in measured]
     Z = model.recovery_outputs(quantity="velocity")[rows]
     result = innovations_test(A, C, y, dt=1.0 / data.fs, V=Vm, segments=segs, lags=lags,
                               alpha=alpha, Z=Z, z_labels=tuple(measured))

@@ -4,7 +4,8 @@
 (no integration error, whatever the stiffness of the model). Outputs: the sensor voltages
 ``y = C x``, the actuator voltages ``u = -G y`` and, optionally, physical quantities ``z = Z x``
 (e.g. the tip velocity from the beam model's recovery matrix,
-:meth:`ident.StructuralModel.recovery_outputs`).
+:meth:`ident.StructuralModel.recovery_outputs`). :func:`compensator_response` does the same for a
+loop closed by a dynamic compensator (continuous, or discrete with ``u`` held over each sample).
 """
 
 from __future__ import annotations
@@ -12,17 +13,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
+from design.compensators.compensator import closed_loop
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
-from ident.foundation.statespace import state_space
+from ident.foundation.statespace import StateSpace, accepts_system, check_sample_time
 from ident.foundation.validation import as_float_array
 
 __all__ = [
     "TimeResponse",
+    "compensator_response",
     "default_time_step",
     "initial_response",
     "pluck_state",
@@ -84,10 +88,11 @@ def pluck_state(
     ValueError
         The model has no recovery row ``tip_label``.
     """
-    if tip_label not in model.recovery_labels:
-        rows = ", ".join(model.recovery_labels)
+    labels = model.recovery_labels or ()  # a tuple once the model is constructed
+    if tip_label not in labels:
+        rows = ", ".join(labels)
         raise InputError(f"the model has no recovery row {tip_label!r} (it has {rows})")
-    t = np.asarray(model.recovery[model.recovery_labels.index(tip_label)])
+    t = np.asarray(model.recovery)[labels.index(tip_label)]
     q = np.linalg.solve(model.K, t)  # static deflection under a unit tip force
     q *= deflection / float(t @ q)
     return np.concatenate([q, np.zeros(model.n_dof)])
@@ -111,10 +116,9 @@ def settling_time(A: np.ndarray, *, fraction: float = 0.01) -> float:
     return math.log(1 / fraction) / -slowest
 
 
+@accepts_system()
 def initial_response(
-    A: np.ndarray,
-    B: np.ndarray,
-    C: np.ndarray,
+    ss: StateSpace,
     G: np.ndarray | None,
     x0: np.ndarray,
     *,
@@ -125,11 +129,16 @@ def initial_response(
 ) -> TimeResponse:
     """Free response from ``x0`` of the loop closed by ``u = -G y`` (open loop for ``G=None``).
 
+    Call as ``initial_response(A, B, C, G, x0, *, duration, ...)`` or
+    ``initial_response(sys, G, x0, *, duration, ...)``.
+
     Parameters
     ----------
     A : (n, n) array_like
     B : (n, m) array_like
     C : (r, n) array_like
+        Or instead of the three, ``sys``: a continuous system with ``.A .B .C`` and ``D = 0``
+        (:class:`ident.foundation.statespace.StateSpace`, ``control.StateSpace``).
     G : (m, r) array_like or None
         Gain; ``None`` (or zeros) for no control.
     x0 : (n,) array_like
@@ -146,19 +155,12 @@ def initial_response(
     -------
     TimeResponse
     """
-    ss = state_space(A, B, C)
     A, B, C = ss.A, ss.B, ss.C
     n, m, r = ss.n_states, ss.n_inputs, ss.n_outputs
     G = np.zeros((m, r)) if G is None else as_float_array(G, "G", shape=(m, r))
     x0 = as_float_array(x0, "x0", shape=(n,))
-    Z = np.zeros((0, n)) if Z is None else as_float_array(Z, "Z", shape=(None, n))
-    labels = tuple(z_labels) if z_labels is not None else tuple(
-        f"z{i + 1}" for i in range(Z.shape[0])
-    )
-    if len(labels) != Z.shape[0]:
-        raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
-    if not (math.isfinite(duration) and duration > 0):
-        raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
+    Z, labels = _extra_outputs(Z, z_labels, n)
+    _check_duration(duration)
     Ac = A - B @ G @ C
     if dt is None:
         dt = default_time_step(Ac)
@@ -175,4 +177,90 @@ def initial_response(
     return TimeResponse(
         t=np.arange(steps + 1) * dt, x=x, y=y, u=-(y @ G.T), z=x @ Z.T, z_labels=labels,
         x0=x0,
+    )
+
+
+def _extra_outputs(
+    Z: np.ndarray | None, z_labels: Sequence[str] | None, n: int
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    Z = np.zeros((0, n)) if Z is None else as_float_array(Z, "Z", shape=(None, n))
+    labels = tuple(z_labels) if z_labels is not None else tuple(
+        f"z{i + 1}" for i in range(Z.shape[0])
+    )
+    if len(labels) != Z.shape[0]:
+        raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
+    return Z, labels
+
+
+def _check_duration(duration: float) -> None:
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration must be a positive number of seconds, got {duration!r}")
+
+
+@accepts_system()
+def compensator_response(
+    sys: StateSpace,
+    controller: Any,
+    x0: np.ndarray,
+    *,
+    duration: float,
+    dt: float | None = None,
+    Z: np.ndarray | None = None,
+    z_labels: Sequence[str] | None = None,
+) -> TimeResponse:
+    """Free response from the plant state ``x0`` with the compensator state starting at 0.
+
+    Call as ``compensator_response(A, B, C, controller, x0, *, duration, ...)`` or
+    ``compensator_response(sys, controller, x0, *, duration, ...)``.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+    C : (r, n) array_like
+        Or instead of the three, ``sys``: a continuous system with ``.A .B .C`` and ``D = 0``.
+    controller : (m, r) array_like, Compensator, LQGDesign or DiscreteLQGDesign
+        (:func:`design.compensators.compensator.as_compensator`).
+    x0 : (n,) array_like
+        Initial plant state (e.g. :func:`pluck_state`).
+    duration : float, keyword-only
+        Record length, s.
+    dt : float, optional, keyword-only
+        Output interval for continuous loops (default :func:`default_time_step`); a discrete
+        compensator is sampled at its own ``dt`` (giving another one is an error).
+    Z : (p, n) array_like, optional, keyword-only
+        Extra plant outputs (e.g. the tip velocity).
+    z_labels : sequence of str, optional, keyword-only
+
+    Returns
+    -------
+    TimeResponse
+        ``x`` the plant states, ``y = C x``, ``u`` the controller output (held values for a
+        discrete compensator), ``z = Z x``.
+    """
+    C = sys.C
+    n = sys.n_states
+    loop = closed_loop(sys, controller)
+    x0 = as_float_array(x0, "x0", shape=(n,))
+    Z, labels = _extra_outputs(Z, z_labels, n)
+    _check_duration(duration)
+    if loop.dt is not None:
+        if dt is not None and not math.isclose(dt, loop.dt, rel_tol=1e-12):
+            raise InputError(f"a discrete compensator is sampled at its dt = {loop.dt}, got {dt}")
+        step, Phi = loop.dt, loop.A
+    else:
+        step = default_time_step(loop.A) if dt is None else check_sample_time(dt)
+        Phi = scipy.linalg.expm(loop.A * step)
+    if step > duration:
+        raise InputError(f"dt must be in (0, duration], got {step!r}")
+    steps = round(duration / step)
+    X = np.empty((steps + 1, loop.A.shape[0]))
+    X[0] = np.concatenate([x0, np.zeros(loop.A.shape[0] - n)])
+    PhiT = Phi.T
+    for k in range(steps):
+        X[k + 1] = X[k] @ PhiT
+    x = X[:, :n]
+    return TimeResponse(
+        t=np.arange(steps + 1) * step, x=x, y=x @ C.T, u=X @ loop.output.T, z=x @ Z.T,
+        z_labels=labels, x0=x0,
     )

@@ -17,8 +17,9 @@ closed-loop mode into
 - ``spillover``: the residual modes above them,
 - ``compensator``: modes of a dynamic compensator's own states.
 
-Modes are matched to the open-loop modes by their eigenvectors (:func:`design.lqg.match_modes`).
-The full model is first brought to its undamped modal coordinates ``q = Phi eta``
+Modes are matched to the open-loop modes by their eigenvectors
+(:func:`design.analysis.mode_matching.match_modes`). The full model is first brought to its
+undamped modal coordinates ``q = Phi eta`` (:func:`modal_state_space`)
 (``Phi^T M Phi = I``): with states ``(Omega eta, eta')`` the state matrix has entries of the order
 of the frequencies only, which keeps the eigenvalues of an 80-DOF beam, whose highest FE mode is
 near 1e8 rad/s, accurate (in ``(q, q')`` the matrix ``M^-1 K`` reaches 1e16 and the closed-loop
@@ -42,19 +43,23 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import scipy.linalg
 
-from design.compensators.lqg import ClosedLoop, Compensator, _as_compensator, closed_loop
+from design.analysis.mode_matching import ModeMatch
+from design.compensators.compensator import ClosedLoop, Compensator, as_compensator, closed_loop
 from ident.fe.beam import build_fe, build_model
 from ident.fe.description import BeamDescription, parse_description
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
+from ident.foundation.statespace import StateSpace
 
 __all__ = [
     "ROLES",
+    "ModalStateSpace",
     "SpilloverResult",
     "full_beam_model",
     "mesh_for_elements",
@@ -185,8 +190,28 @@ def full_beam_model(
     return build_model(desc, reduction="none")
 
 
-def modal_state_space(model: StructuralModel) -> tuple[np.ndarray, ...]:
-    """``(A, B, C, omega)`` in the undamped modal coordinates ``(Omega eta, eta')``.
+@dataclass(frozen=True, eq=False)
+class ModalStateSpace:
+    """A structural model in its undamped modal coordinates (:func:`modal_state_space`).
+
+    Attributes
+    ----------
+    system : StateSpace
+        States ``xi = (Omega eta, eta')`` (labels ``"Omega eta1"``.., ``"eta1'"``..), the
+        model's actuators and sensors as inputs and outputs.
+    omega : (n,) ndarray
+        Undamped natural frequencies, rad/s, ascending.
+    phi : (n, n) ndarray
+        Mass-normalized mode shapes (columns), ``q = phi eta``, ``phi^T M phi = I``.
+    """
+
+    system: StateSpace
+    omega: np.ndarray
+    phi: np.ndarray
+
+
+def modal_state_space(model: StructuralModel) -> ModalStateSpace:
+    """The model's state space in the undamped modal coordinates ``(Omega eta, eta')``.
 
     ``q = Phi eta`` with ``K Phi = M Phi Omega^2``, ``Phi^T M Phi = I``; the state
     ``xi = (Omega eta, eta')`` gives ``A = [[0, Omega], [-Omega, -Phi^T C Phi]]``,
@@ -200,11 +225,9 @@ def modal_state_space(model: StructuralModel) -> tuple[np.ndarray, ...]:
 
     Returns
     -------
-    A : (2n, 2n) ndarray
-    B : (2n, m) ndarray
-    C : (r, 2n) ndarray
-    omega : (n,) ndarray
-        Undamped natural frequencies, rad/s, ascending.
+    ModalStateSpace
+        ``system`` with ``A (2n, 2n)``, ``B (2n, m)``, ``C (r, 2n)``; ``omega (n,)`` in rad/s,
+        ascending; ``phi (n, n)``.
     """
     if not isinstance(model, StructuralModel):
         raise TypeError(f"model must be a StructuralModel, got {type(model).__name__}")
@@ -217,7 +240,14 @@ def modal_state_space(model: StructuralModel) -> tuple[np.ndarray, ...]:
     A = np.block([[np.zeros((n, n)), np.diag(omega)], [-np.diag(omega), -0.5 * (Cm + Cm.T)]])
     B = np.vstack([np.zeros((n, model.n_actuators)), -Phi.T @ model.K_D])
     C = np.hstack([np.zeros((model.n_sensors, n)), model.K_s @ Phi])
-    return A, B, C, omega
+    units = dict(model.units)
+    system = StateSpace(
+        A, B, C,
+        state_labels=[f"Omega eta{k + 1}" for k in range(n)] + [f"eta{k + 1}'" for k in range(n)],
+        input_labels=model.actuator_labels, output_labels=model.sensor_labels,
+        input_units=units.get("u", ""), output_units=units.get("y", ""),
+    )
+    return ModalStateSpace(system=system, omega=omega, phi=Phi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,37 +312,39 @@ def _label_map(design: Sequence[str], full: Sequence[str], kind: str) -> tuple[i
     return tuple(list(full).index(s) for s in design)
 
 
-def _stable(A, B, C, comp: Compensator, k: float) -> bool:
-    return closed_loop(A, B, C, comp.scaled(k)).is_stable()
+def _stable(plant: StateSpace, comp: Compensator, k: float) -> bool:
+    return closed_loop(plant, comp.scaled(k)).is_stable()
 
 
-def _boundary(A, B, C, comp, stable_k: float, unstable_k: float, rtol: float) -> float:
+def _boundary(plant: StateSpace, comp: Compensator, stable_k: float, unstable_k: float,
+              rtol: float) -> float:
     """Bisection (geometric) between a stable and an unstable loop-gain factor."""
     a, b = stable_k, unstable_k
     while abs(math.log(b / a)) > rtol:
         mid = math.sqrt(a * b)
-        if _stable(A, B, C, comp, mid):
+        if _stable(plant, comp, mid):
             a = mid
         else:
             b = mid
     return b
 
 
-def _gain_margin(A, B, C, comp, *, k_max: float, rtol: float) -> tuple[float, float]:
-    if not _stable(A, B, C, comp, 1.0):
+def _gain_margin(plant: StateSpace, comp: Compensator, *, k_max: float, rtol: float
+                 ) -> tuple[float, float]:
+    if not _stable(plant, comp, 1.0):
         return (math.nan, math.nan)
     high = math.inf
     k = 2.0
     while k <= k_max:
-        if not _stable(A, B, C, comp, k):
-            high = _boundary(A, B, C, comp, k / 2, k, rtol)
+        if not _stable(plant, comp, k):
+            high = _boundary(plant, comp, k / 2, k, rtol)
             break
         k *= 2
     low = 0.0
     k = 0.5
     while k >= 1 / k_max:
-        if not _stable(A, B, C, comp, k):
-            low = _boundary(A, B, C, comp, 2 * k, k, rtol)
+        if not _stable(plant, comp, k):
+            low = _boundary(plant, comp, 2 * k, k, rtol)
             break
         k /= 2
     return (low, high)
@@ -321,7 +353,7 @@ def _gain_margin(A, B, C, comp, *, k_max: float, rtol: float) -> tuple[float, fl
 def spillover(
     design_model: StructuralModel,
     full_model: StructuralModel,
-    controller,
+    controller: Any,
     *,
     n_designed: int | None = None,
     margins: bool = True,
@@ -362,14 +394,15 @@ def spillover(
     for name, model in (("design_model", design_model), ("full_model", full_model)):
         if not isinstance(model, StructuralModel):
             raise TypeError(f"{name} must be a StructuralModel, got {type(model).__name__}")
-    s_map = _label_map(design_model.sensor_labels, full_model.sensor_labels, "sensors")
-    a_map = _label_map(design_model.actuator_labels, full_model.actuator_labels, "actuators")
-    comp = _as_compensator(controller, design_model.n_actuators, design_model.n_sensors)
-    A_d, B_d, C_d = design_model.state_space()
-    design_stable = closed_loop(A_d, B_d, C_d, comp).is_stable()
-    A, B, C, _ = modal_state_space(full_model)
+    design_plant = design_model.state_space()
+    full_plant = modal_state_space(full_model).system
+    # the state spaces carry the models' sensor and actuator labels
+    s_map = _label_map(design_plant.output_labels, full_plant.output_labels, "sensors")
+    a_map = _label_map(design_plant.input_labels, full_plant.input_labels, "actuators")
+    comp = as_compensator(controller, design_model.n_actuators, design_model.n_sensors)
+    design_stable = closed_loop(design_plant, comp).is_stable()
     full_comp = comp.select(a_map, s_map, full_model.n_actuators, full_model.n_sensors)
-    loop = closed_loop(A, B, C, full_comp)
+    loop = closed_loop(full_plant, full_comp)
     match = loop.match()
     n_plant_modes = full_model.n_dof
     if n_designed is None:
@@ -378,7 +411,7 @@ def spillover(
             0 <= n_designed <= n_plant_modes):
         raise InputError(f"n_designed must be an integer in [0, {n_plant_modes}], got "
                          f"{n_designed!r}")
-    role = _roles(match, A, full_comp, n_designed)
+    role = _roles(match, full_plant.A, full_comp, n_designed)
     role_arr = np.array(role)
     zeta = match.zeta
 
@@ -386,7 +419,7 @@ def spillover(
         sel = role_arr == kind
         return float(np.min(zeta[sel])) if sel.any() else math.nan
 
-    gm = _gain_margin(A, B, C, full_comp, k_max=k_max, rtol=rtol) if margins else (
+    gm = _gain_margin(full_plant, full_comp, k_max=k_max, rtol=rtol) if margins else (
         math.nan, math.nan)
     return SpilloverResult(
         omega_open=match.omega_ref, zeta_open=match.zeta_ref, omega=match.omega,
@@ -399,7 +432,7 @@ def spillover(
     )
 
 
-def _roles(match, A: np.ndarray, comp: Compensator, n_designed: int) -> list[str]:
+def _roles(match: ModeMatch, A: np.ndarray, comp: Compensator, n_designed: int) -> list[str]:
     """Tell plant modes (designed: the lowest ``n_designed``; spillover: the rest) from modes
     of the compensator's own states, for the reference modes of a closed loop.
 

@@ -55,7 +55,7 @@ import os
 import time
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
@@ -64,7 +64,7 @@ import pandas as pd
 import scipy.linalg
 import scipy.stats
 
-from design.compensators.lqg import match_modes
+from design.analysis.mode_matching import match_modes
 from design.solvers.output_feedback import (
     METHODS,
     NoStabilizingGainError,
@@ -249,7 +249,7 @@ class PlacementSweep(Sweep):
     grid: tuple[tuple[str, tuple[float, ...]], ...]
     source: str | None = None
     description_sha256: str | None = None
-    reduction: str = "guyan"
+    reduction: Literal["guyan", "serep", "none"] = "guyan"
     damping_ratios: tuple[float, ...] | None = None
     max_element_length: float | None = None
     control_weight: float = 1e-8
@@ -257,6 +257,8 @@ class PlacementSweep(Sweep):
     structure: str = "full"
     method: str = "newton"
     n_modes: int = 5
+    # (patch, key) edited by each grid axis, derived from ``grid`` in __post_init__
+    _targets: tuple[tuple[str, str], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.grid:
@@ -391,7 +393,8 @@ class PlacementSweep(Sweep):
             model = build_model(desc, reduction=self.reduction)
         except DescriptionError as exc:
             return {"status": "invalid", "message": str(exc)}
-        A, B, C = model.state_space()
+        plant = model.state_space()
+        A, B, C = plant.A, plant.B, plant.C
         Q = scipy.linalg.block_diag(model.K, model.M)
         X0 = scipy.linalg.block_diag(np.linalg.inv(model.K), np.linalg.inv(model.M))
         X0 = 0.5 * (X0 + X0.T)
@@ -580,8 +583,8 @@ class RobustnessSweep(Sweep):
         s_w = np.broadcast_to(np.asarray(self.frequency_std), (k,))
         s_z = np.broadcast_to(np.asarray(self.damping_std), (k,))
         e_w, e_z = rng.standard_normal(k), rng.standard_normal(k)
-        e_b = rng.standard_normal(self.B.shape[1])
-        e_c = rng.standard_normal(self.C.shape[0])
+        e_b = rng.standard_normal(int(self.B.shape[1]))
+        e_c = rng.standard_normal(int(self.C.shape[0]))
         new = lam.copy()
         for i_pair, sw, sz, ew, ez in zip(pairs, s_w, s_z, e_w, e_z, strict=True):
             omega = abs(lam[i_pair]) * (1 + sw * ew)
@@ -597,9 +600,10 @@ class RobustnessSweep(Sweep):
     def evaluate(self, params: Mapping[str, float]) -> dict[str, Any]:
         """Stability and damping of the perturbed closed loop; the result row."""
         A, B, C, d_omega = self.sample(int(params["sample"]))
-        row = _modes_row(A, A - B @ self.G @ C, self.n_modes)
-        row = {"status": "ok" if row["spectral abscissa [1/s]"] < 0 else "unstable",
-               "message": "", **row}
+        modes = _modes_row(A, A - B @ self.G @ C, self.n_modes)
+        row: dict[str, Any] = {
+            "status": "ok" if modes["spectral abscissa [1/s]"] < 0 else "unstable",
+            "message": "", **modes}
         for k, dw in enumerate(d_omega[: self.n_modes]):
             row[f"d_omega_{k + 1} [-]"] = float(dw)
         return row

@@ -8,21 +8,16 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from design.compensators.lqg import (
-    Compensator,
-    _scale,
-    closed_loop,
-    compensator_response,
-    continuous_riccati,
-    discrete_noise,
-    lqg,
-    lqg_damping_table,
-    lqg_discrete,
-    match_modes,
-    run_kalman_filter,
-    zoh,
-)
+from design.analysis.damping import lqg_damping_table
+from design.analysis.mode_matching import match_modes
+from design.analysis.simulation import compensator_response
+from design.compensators.compensator import Compensator, closed_loop
+from design.compensators.kalman import run_kalman_filter
+from design.compensators.lqg import lqg, lqg_discrete
+from design.solvers.balancing import balancing_scale
+from design.solvers.discretization import discrete_noise, zoh
 from design.solvers.output_feedback import output_feedback_cost
+from design.solvers.riccati import continuous_riccati
 from design.studies.paper import load_paper_example
 
 EX = load_paper_example()
@@ -47,7 +42,7 @@ def test_lqr_double_integrator_closed_form():
     s3 = np.sqrt(3.0)
     # 1e-12: a 2 x 2 Riccati equation is solved to machine precision times a small factor
     assert np.allclose(sol.P, [[s3, 1.0], [1.0, s3]], rtol=0, atol=1e-12)
-    assert np.allclose(sol.K, [[1.0, s3]], rtol=0, atol=1e-12)
+    assert np.allclose(sol.gain, [[1.0, s3]], rtol=0, atol=1e-12)
     assert sol.residual < 1e-14
 
 
@@ -66,7 +61,7 @@ def test_separation_principle():
     d = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
     lam = np.sort_complex(np.linalg.eigvals(d.closed_loop.A))
     parts = np.sort_complex(np.concatenate([
-        np.linalg.eigvals(A - B @ d.K), np.linalg.eigvals(A - d.L @ C)]))
+        np.linalg.eigvals(A - B @ d.regulator_gain), np.linalg.eigvals(A - d.estimator_gain @ C)]))
     # eigenvalues up to 6e5 rad/s from a 20 x 20 matrix with entries to 1e8: 1e-8 relative
     assert np.max(np.abs(lam - parts) / np.abs(parts)) < 1e-8
     assert d.closed_loop.is_stable()
@@ -78,7 +73,7 @@ def test_noise_free_full_state_measurement_gives_the_lqr_gain():
     -K (jw - A + BK + LC)^-1 L tends to -K_lqr at every frequency, the error falling like
     sqrt(eps) (the Kalman gain grows like eps^-1/2)."""
     reg = continuous_riccati(A, B, QA, R)
-    d = _scale(A)
+    d = balancing_scale(A)
     Cf = np.diag(1.0 / d)
     errors = []
     for eps in (1e-10, 1e-12, 1e-14):
@@ -86,7 +81,7 @@ def test_noise_free_full_state_measurement_gives_the_lqr_gain():
         err = 0.0
         for w in (0.0, 376.0, 2330.0, 6536.0, 12919.0, 20753.0):  # DC and the five modes
             H = comp.C @ np.linalg.solve(1j * w * np.eye(10) - comp.A, comp.B) + comp.D
-            err = max(err, _rel(H @ Cf, -reg.K))
+            err = max(err, _rel(H @ Cf, -reg.gain))
         errors.append(err)
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     # a factor 100 in eps gives a factor 10 in the error (sqrt); 5-20 allows the constant to vary
@@ -103,7 +98,7 @@ def test_full_state_limit_on_a_well_scaled_system():
     comp = lqg(Am, Bm, np.eye(n), np.eye(n), np.eye(2), W=np.eye(n), V=1e-12 * np.eye(n))
     H0 = comp.compensator.C @ np.linalg.solve(-comp.compensator.A, comp.compensator.B)
     # L ~ 1e6 against |A| ~ 16: the error is about |A| / |L| ~ 1e-5
-    assert _rel(H0, -reg.K) < 1e-4
+    assert _rel(H0, -reg.gain) < 1e-4
 
 
 # ------------------------------------------------------------------------------ paper model
@@ -173,13 +168,13 @@ def test_filterpy_steady_gain_equals_scipy_discrete_riccati():
     M = S @ C.T @ np.linalg.inv(C @ S @ C.T + d.Vd)
     assert _rel(run.gain, M) < 1e-8
     assert _rel(run.P_prior, S) < 1e-8
-    assert _rel(d.M, M) < 1e-8
+    assert _rel(d.estimator_gain, M) < 1e-8
     assert max(d.residuals) < 1e-10
 
 
 def test_discrete_lqr_tends_to_continuous_lqr():
     reg = continuous_riccati(A, B, QA, R)
-    errors = [_rel(lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=dt).K, reg.K)
+    errors = [_rel(lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=dt).regulator_gain, reg.gain)
               for dt in (1e-5, 1e-6)]
     # the sampled-data optimum differs from the continuous one by O(dt)
     assert 5 < errors[0] / errors[1] < 20 and errors[1] < 0.02, errors
@@ -200,7 +195,7 @@ def test_discrete_compensator_equals_the_filterpy_loop():
     u_ref = []
     for _ in range(resp.t.size):
         kf.update((C @ x)[:, None])
-        u = -d.K @ kf.x[:, 0]
+        u = -d.regulator_gain @ kf.x[:, 0]
         u_ref.append(u)
         kf.predict(u=u[:, None])
         x = d.Ad @ x + d.Bd @ u

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from design.compensators.lqg import closed_loop
+from design.compensators.compensator import closed_loop
 from design.compensators.spillover import (
     full_beam_model,
     mesh_for_elements,
@@ -55,13 +55,15 @@ def test_mesh_of_exactly_40_elements(beam):
 
 def test_modal_form_has_the_model_eigenvalues(models):
     reduced, _ = models
-    A, B, C, omega = modal_state_space(reduced)
-    A0, _, _ = reduced.state_space()
+    modal = modal_state_space(reduced)
+    A, B, C, omega = modal.system.A, modal.system.B, modal.system.C, modal.omega
+    A0 = reduced.state_space().A
     lam = np.sort_complex(np.linalg.eigvals(A))
     lam0 = np.sort_complex(np.linalg.eigvals(A0))
     assert np.max(np.abs(lam - lam0) / np.abs(lam0)) < 1e-10
     # the same inputs and outputs: equal frequency responses
-    Ar, Br, Cr = reduced.state_space()
+    plant = reduced.state_space()
+    Ar, Br, Cr = plant.A, plant.B, plant.C
     for w in (300.0, 3000.0):
         H = C @ np.linalg.solve(1j * w * np.eye(10) - A, B)
         H0 = Cr @ np.linalg.solve(1j * w * np.eye(10) - Ar, Br)
@@ -100,7 +102,8 @@ def test_destabilizing_spillover_is_detected(models):
     assert res.min_zeta_spillover < 0 < res.min_zeta_designed
     # the gain margin of G(a) predicts it: stable just below k_high, unstable just above
     high = spillover(reduced, full, GA, rtol=1e-4).gain_margin[1]
-    A, B, C, _ = modal_state_space(full)
+    plant = modal_state_space(full).system
+    A, B, C = plant.A, plant.B, plant.C
     assert closed_loop(A, B, C, 0.999 * high * GA).is_stable()
     assert not closed_loop(A, B, C, 1.001 * high * GA).is_stable()
 
@@ -143,7 +146,8 @@ def test_lqg_compensator_modes_are_told_apart(models, discrete):
     from design.compensators.lqg import lqg, lqg_discrete
 
     reduced, full = models
-    A, B, C = reduced.state_space()
+    plant = reduced.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     kwargs = {"W": np.diag([0.0] * 5 + [1.0] * 5), "V": 1e-6 * np.eye(2)}
     design = (lqg_discrete(A, B, C, EX.Q["a"], EX.R, dt=5e-5, **kwargs) if discrete
               else lqg(A, B, C, EX.Q["a"], EX.R, **kwargs))
