@@ -71,15 +71,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 from scipy.linalg import lapack
 
+from design.solvers.balancing import balancing_scale
 from design.solvers.lyapunov import SchurLyapunov
 from ident.foundation.errors import InputError
+from ident.foundation.statespace import StateSpace, accepts_system
 from ident.foundation.validation import (
     ShapeError,
     as_float_array,
@@ -130,10 +132,16 @@ class OutputFeedbackResult:
     eigendecompositions : int
         Eigendecompositions of Schur factors, one per exact Hessian (Newton only;
         :meth:`_Problem.hessian`).
-    K : (n, n) ndarray
-        Cost matrix of Eq. (55) at ``G``.
-    L : (n, n) ndarray
-        Multiplier of Eq. (56a) at ``G``.
+    cost_gramian : (n, n) ndarray
+        The paper's ``K``: solution of the Lyapunov equation (55) at ``G``, the observability
+        Gramian of the closed loop for the weight ``Q + C^T G^T R G C``
+        (``int_0^inf e^{Ac^T t} (Q + C^T G^T R G C) e^{Ac t} dt``, ``Ac = A - BGC``), so that
+        ``J = tr(cost_gramian X0) + gamma(G)``. A cost matrix, not a gain.
+    covariance_gramian : (n, n) ndarray
+        The paper's multiplier ``L``: solution of the Lyapunov equation (56a) at ``G``, the
+        controllability Gramian of the closed loop for ``X0``
+        (``int_0^inf e^{Ac t} X0 e^{Ac^T t} dt``: the integrated state covariance ``E{x x^T}``
+        of initial states with ``E{x0 x0^T} = X0``).
     gradient : (m, r) ndarray
         ``dJ/dG`` at ``G`` (zero at held entries).
     stationarity : float
@@ -155,8 +163,8 @@ class OutputFeedbackResult:
     lyapunov_solves: int
     schur_factorizations: int
     eigendecompositions: int
-    K: np.ndarray
-    L: np.ndarray
+    cost_gramian: np.ndarray
+    covariance_gramian: np.ndarray
     gradient: np.ndarray
     stationarity: float
     history: tuple[float, ...]
@@ -179,6 +187,16 @@ def off_diagonal_penalty(nu: float, shape: tuple[int, int]) -> np.ndarray:
 # ------------------------------------------------------------------------------------------------
 # The problem: cost, gradient and Hessian products on the free entries
 # ------------------------------------------------------------------------------------------------
+_T = TypeVar("_T")
+
+
+def _known(value: _T | None) -> _T:
+    """A field of :class:`_Point` that the caller's state guarantees is filled in."""
+    if value is None:
+        raise RuntimeError("internal error: a point's field was used before it was computed")
+    return value
+
+
 @dataclass
 class _Point:
     """Everything known at one gain. ``L`` and the gradient are filled in on demand."""
@@ -247,7 +265,7 @@ class _Problem:
         """Fill in L, the gradient and the preconditioner at an (accepted) point."""
         if p.g is not None:
             return p
-        p.L = self._solve(p.schur.solve_controllability, self.X0)
+        p.L = self._solve(_known(p.schur).solve_controllability, self.X0)
         p.N = self.R @ p.G @ self.C - self.B.T @ p.K
         grad = 2.0 * p.N @ p.L @ self.C.T + self.W * p.G
         p.g = grad.ravel()[self.idx]
@@ -277,16 +295,17 @@ class _Problem:
 
     def hessp(self, p: _Point, v: np.ndarray) -> np.ndarray:
         """Exact Hessian times ``v`` (two solves on the Schur form of ``p``)."""
+        schur, N, L = _known(p.schur), _known(p.N), _known(p.L)
         E = self.to_gain(v)
         EC = E @ self.C
         # Ac^T dK + dK Ac + C^T E^T N + N^T E C = 0
-        NE = p.N.T @ EC
-        dK = self._solve(p.schur.solve_observability, NE + NE.T)
+        NE = N.T @ EC
+        dK = self._solve(schur.solve_observability, NE + NE.T)
         # Ac dL + dL Ac^T - (B E C L + L C^T E^T B^T) = 0
-        BECL = self.B @ EC @ p.L
-        dL = self._solve(p.schur.solve_controllability, -(BECL + BECL.T))
-        S = self.C @ p.L @ self.C.T
-        HE = 2.0 * (self.R @ E @ S - self.B.T @ dK @ p.L @ self.C.T + p.N @ dL @ self.C.T)
+        BECL = self.B @ EC @ L
+        dL = self._solve(schur.solve_controllability, -(BECL + BECL.T))
+        S = self.C @ L @ self.C.T
+        HE = 2.0 * (self.R @ E @ S - self.B.T @ dK @ L @ self.C.T + N @ dL @ self.C.T)
         HE += self.W * E
         return HE.ravel()[self.idx]
 
@@ -321,7 +340,8 @@ class _Problem:
         if p.H is not None:
             return p.H
         self.eigendecompositions += 1
-        T, U = p.schur.T, p.schur.U
+        schur = _known(p.schur)
+        T, U = schur.T, schur.U
         lam, VT = np.linalg.eig(T)
         # LAPACK directly: on the paper's 10-state problems the scipy wrappers cost more
         # than the factorizations
@@ -358,7 +378,7 @@ class _Problem:
         ``J = 0`` (``Q = 0`` at ``G = 0``) is the global minimum: its gradient is zero too.
         """
         if p.sigma is None:
-            y, _ = lapack.dtrtrs(p.H0_chol[0], p.g, lower=1)
+            y, _ = lapack.dtrtrs(_known(p.H0_chol)[0], p.g, lower=1)
             decrease = float(y @ y)  # g^T (Lc Lc^T)^-1 g
             p.sigma = decrease / p.J if p.J > 0 else (0.0 if decrease == 0 else math.inf)
         return p.sigma
@@ -367,12 +387,11 @@ class _Problem:
 # ------------------------------------------------------------------------------------------------
 # Validation
 # ------------------------------------------------------------------------------------------------
-def _validate(A, B, C, Q, R, X0, penalty, structure, G0):
-    A = as_float_array(A, "A", ndim=2)
+def _validate(sys: StateSpace, Q: Any, R: Any, X0: Any, penalty: Any, structure: Any, G0: Any
+              ) -> tuple[Any, ...]:
+    """The weights, penalty and structure checked against the plant ``sys``; ``G0`` or None."""
+    A, B, C = sys.A, sys.B, sys.C
     n = A.shape[0]
-    A = as_float_array(A, "A", shape=(n, n))
-    B = as_float_array(B, "B", shape=(n, None))
-    C = as_float_array(C, "C", shape=(None, n))
     m, r = B.shape[1], C.shape[0]
     Q = check_positive_semidefinite(as_float_array(Q, "Q", shape=(n, n)), "Q")
     R = check_positive_definite(as_float_array(R, "R", shape=(m, m)), "R")
@@ -404,15 +423,20 @@ def _validate(A, B, C, Q, R, X0, penalty, structure, G0):
     return A, B, C, Q, R, X0, W, free, G0
 
 
-def _balance(A, B, C, Q, X0):
+_Balanced = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _balance(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, X0: np.ndarray
+             ) -> _Balanced:
     """Scale the states by powers of 2 (``x = D x~``) so that ``A`` is balanced.
 
     Structural models mix rotations and their rates, whose rows of ``A`` differ by ``omega^2``
     (1e8 for the paper's beam); in balanced coordinates the Lyapunov solutions are accurate to
     far more digits. ``J`` and ``G`` are unchanged: ``A~ = D^-1 A D``, ``B~ = D^-1 B``,
-    ``C~ = C D``, ``Q~ = D Q D``, ``X0~ = D^-1 X0 D^-1``. The powers of 2 make the scaling exact.
+    ``C~ = C D``, ``Q~ = D Q D``, ``X0~ = D^-1 X0 D^-1``. The powers of 2 make the scaling exact
+    (:func:`design.solvers.balancing.balancing_scale`).
     """
-    _, (d, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    d = balancing_scale(A)
     inv = 1.0 / d
     return (
         A * np.outer(inv, d), B * inv[:, None], C * d[None, :], Q * np.outer(d, d),
@@ -423,17 +447,23 @@ def _balance(A, B, C, Q, X0):
 # ------------------------------------------------------------------------------------------------
 # Public API
 # ------------------------------------------------------------------------------------------------
+@accepts_system()
 def output_feedback_cost(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, X0: np.ndarray,
-    G: np.ndarray, *, penalty: np.ndarray | None = None,
+    sys: StateSpace, Q: np.ndarray, R: np.ndarray, X0: np.ndarray, G: np.ndarray, *,
+    penalty: np.ndarray | None = None,
 ) -> float:
     """Cost ``J(G) = tr(K X0) + gamma(G)`` of Eqs. (54-55); ``inf`` when ``A - BGC`` is unstable.
+
+    Call as ``output_feedback_cost(A, B, C, Q, R, X0, G)`` or
+    ``output_feedback_cost(sys, Q, R, X0, G)``.
 
     Parameters
     ----------
     A : (n, n) array_like
     B : (n, m) array_like
     C : (r, n) array_like
+        Or instead of the three, ``sys``: a continuous system with ``.A .B .C`` and ``D = 0``
+        (:class:`ident.foundation.statespace.StateSpace`, ``control.StateSpace``).
     Q : (n, n) array_like, symmetric positive semidefinite
     R : (m, m) array_like, symmetric positive definite
     X0 : (n, n) array_like, symmetric positive definite (``E{x0 x0^T}``)
@@ -441,14 +471,13 @@ def output_feedback_cost(
     penalty : (m, r) array_like, optional, keyword-only
         Weights ``W`` of ``gamma(G) = 1/2 sum W_ij G_ij^2``.
     """
-    A, B, C, Q, R, X0, W, free, G = _validate(A, B, C, Q, R, X0, penalty, None, G)
+    A, B, C, Q, R, X0, W, free, G = _validate(sys, Q, R, X0, penalty, None, G)
     return _Problem(*_balance(A, B, C, Q, X0), R, W, free).point(G).J
 
 
+@accepts_system()
 def optimal_output_feedback(
-    A: np.ndarray,
-    B: np.ndarray,
-    C: np.ndarray,
+    sys: StateSpace,
     Q: np.ndarray,
     R: np.ndarray,
     X0: np.ndarray,
@@ -462,6 +491,9 @@ def optimal_output_feedback(
 ) -> OutputFeedbackResult:
     """Optimal static output-feedback gain ``u = -G y`` minimizing Eq. (54).
 
+    Call as ``optimal_output_feedback(A, B, C, Q, R, X0, *, ...)`` or
+    ``optimal_output_feedback(sys, Q, R, X0, *, ...)``.
+
     Parameters
     ----------
     A : (n, n) array_like
@@ -469,7 +501,9 @@ def optimal_output_feedback(
     B : (n, m) array_like
         Input matrix (Eq. 51).
     C : (r, n) array_like
-        Output matrix (Eq. 52), full row rank.
+        Output matrix (Eq. 52), full row rank. Or instead of the three, ``sys``: a continuous
+        system with ``.A .B .C`` and ``D = 0`` (:class:`ident.foundation.statespace.StateSpace`,
+        e.g. ``model.state_space()``, or a ``control.StateSpace``).
     Q : (n, n) array_like
         State weight, symmetric positive semidefinite (Table 3).
     R : (m, m) array_like
@@ -513,11 +547,18 @@ def optimal_output_feedback(
     >>> res = optimal_output_feedback(A, B, C, np.eye(2), np.eye(1), np.eye(2))
     >>> res.converged, bool(res.G[0, 0] > 0)
     (True, True)
+
+    The same plant as one system (ours, or a ``control.StateSpace``):
+
+    >>> from ident.foundation.statespace import StateSpace
+    >>> same = optimal_output_feedback(StateSpace(A, B, C), np.eye(2), np.eye(1), np.eye(2))
+    >>> bool(np.array_equal(same.G, res.G))
+    True
     """
     check_choice(method, "method", METHODS)
     if not (np.isfinite(rtol) and rtol > 0):
         raise InputError(f"rtol must be a positive number, got {rtol!r}")
-    A, B, C, Q, R, X0, W, free, G0 = _validate(A, B, C, Q, R, X0, penalty, structure, G0)
+    A, B, C, Q, R, X0, W, free, G0 = _validate(sys, Q, R, X0, penalty, structure, G0)
     problem = _Problem(*_balance(A, B, C, Q, X0), R, W, free)
     if G0 is None:
         G0 = _initial_gain(problem)
@@ -542,8 +583,8 @@ def optimal_output_feedback(
         lyapunov_solves=problem.lyapunov_solves,
         schur_factorizations=problem.schur_factorizations,
         eigendecompositions=problem.eigendecompositions,
-        K=point.K / np.outer(d, d),
-        L=point.L * np.outer(d, d),
+        cost_gramian=point.K / np.outer(d, d),
+        covariance_gramian=point.L * np.outer(d, d),
         gradient=problem.to_gain(point.g),
         stationarity=problem.stationarity(point),
         history=tuple(history),
@@ -565,9 +606,10 @@ def _moerder_calise(problem: _Problem, p: _Point, rtol: float, maxiter: int):
             return p, it - 1, history, True, "stationarity below rtol"
         # Eq. (57): dG = R^-1 [B^T K L C^T - gamma_G/2] (C L C^T)^-1 - G = -(2 R.S)^-1 g;
         # with a structure, the same metric restricted to the free entries.
-        H_mc = problem.metric(p.L, with_penalty=False)
-        step = -scipy.linalg.solve(H_mc, p.g, assume_a="pos")
-        slope = float(p.g @ step)  # < 0: a descent direction
+        g = _known(p.g)
+        H_mc = problem.metric(_known(p.L), with_penalty=False)
+        step = -scipy.linalg.solve(H_mc, g, assume_a="pos")
+        slope = float(g @ step)  # < 0: a descent direction
         # alpha in (0, 1]: tried from twice the last accepted one (1 at the start), then halved
         alpha = min(1.0, 2.0 * alpha)
         while True:
@@ -662,23 +704,26 @@ class _Model:
     """
 
     def __init__(self, problem: _Problem, p: _Point):
+        g, H0_chol = _known(p.g), _known(p.H0_chol)
         self.J = p.J
-        self.Lc = p.H0_chol[0]
-        self.path = None
+        self.Lc = H0_chol[0]
+        self.path: _SteihaugPath | None = None
+        self.g: np.ndarray
+        self.H: np.ndarray
         H = problem.hessian(p)
         self.log = False
         if H is not None:
-            gl = p.g / p.J
+            gl = g / p.J
             Hl = H / p.J - np.outer(gl, gl)
             try:
                 np.linalg.cholesky(Hl)
                 self.log = True
                 self.g, self.H = gl, Hl
             except np.linalg.LinAlgError:
-                self.g, self.H = p.g, H
+                self.g, self.H = g, H
         else:
-            self.g = p.g
-            self.path = _SteihaugPath(p.g, lambda v: problem.hessp(p, v), p.H0, p.H0_chol)
+            self.g = g
+            self.path = _SteihaugPath(g, lambda v: problem.hessp(p, v), _known(p.H0), H0_chol)
 
     def step(self, radius: float, forcing: float) -> tuple[np.ndarray, float]:
         """Step ``s`` in the region ``|s|_H0 <= radius`` and the decrease the model predicts."""
@@ -847,7 +892,7 @@ def _initial_gain(problem: _Problem) -> np.ndarray:
                 "unobservable from C: no output-feedback gain can stabilize it"
             )
     target = -1e-3 * max(1.0, float(np.max(np.abs(lam))))  # a margin, relative to |lambda|
-    scale = np.linalg.norm(A) / max(np.linalg.norm(B) * np.linalg.norm(C), 1e-300)
+    scale = float(np.linalg.norm(A)) / max(float(np.linalg.norm(B) * np.linalg.norm(C)), 1e-300)
     alpha = _abscissa(A - B @ G @ C)
     for _ in range(2000):
         if alpha < target:

@@ -27,10 +27,10 @@ def _lyapunov_residuals(A, B, C, Q, R, X0, res):
     """Relative residuals of Eqs. (55) and (56a) at the result."""
     Ac = A - B @ res.G @ C
     GC = res.G @ C
-    rK = Ac.T @ res.K + res.K @ Ac + Q + GC.T @ R @ GC
-    rL = Ac @ res.L + res.L @ Ac.T + X0
-    scale_K = np.abs(Ac.T).max() * np.abs(res.K).max() + np.abs(Q).max()
-    scale_L = np.abs(Ac).max() * np.abs(res.L).max() + np.abs(X0).max()
+    rK = Ac.T @ res.cost_gramian + res.cost_gramian @ Ac + Q + GC.T @ R @ GC
+    rL = Ac @ res.covariance_gramian + res.covariance_gramian @ Ac.T + X0
+    scale_K = np.abs(Ac.T).max() * np.abs(res.cost_gramian).max() + np.abs(Q).max()
+    scale_L = np.abs(Ac).max() * np.abs(res.covariance_gramian).max() + np.abs(X0).max()
     return np.abs(rK).max() / scale_K, np.abs(rL).max() / scale_L
 
 
@@ -63,7 +63,7 @@ def test_table4_from_zero_gain(case):
     # ERRATA.md: elements of the minimizer differ from the printed ones by up to about 15 %.
     assert np.all(np.abs(res.G - printed) <= 0.20 * np.abs(printed))
     # Invariants: J = tr(K X0) (no penalty), Lyapunov residuals at rounding level, stability.
-    assert res.J == pytest.approx(np.trace(res.K @ X0), rel=1e-12)
+    assert res.J == pytest.approx(np.trace(res.cost_gramian @ X0), rel=1e-12)
     rK, rL = _lyapunov_residuals(EX.A, EX.B, EX.C, Q, R, X0, res)
     assert rK < 1e-10 and rL < 1e-10
     assert np.max(np.linalg.eigvals(EX.A - EX.B @ res.G @ EX.C).real) < 0
@@ -266,7 +266,7 @@ def test_penalty_drives_off_diagonal_gains_to_the_diagonal_optimum():
         assert off < previous_off and gap < previous_gap
         previous_off, previous_gap = off, gap
         # gamma(G) is part of J (Eq. 54)
-        assert res.J == pytest.approx(np.trace(res.K) + res.penalty_value, rel=1e-12)
+        assert res.J == pytest.approx(np.trace(res.cost_gramian) + res.penalty_value, rel=1e-12)
     # at nu = 1e20 the off-diagonals are 1e-6 of the diagonal ones and J is within 1e-5
     assert previous_off < 1e-6 * np.abs(diag.G).max()
     assert previous_gap < 1e-5
