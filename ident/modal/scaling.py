@@ -128,7 +128,8 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
         # ModalResult fills in default labels on construction
         raise TypeError("modes.dof_labels or input_labels is None: not a ModalResult as "
                         "constructed")
-    A, B, _ = model.state_space()
+    plant = model.state_space()
+    A, B = plant.A, plant.B
     C_out = _output_rows(model, modes.dof_labels)
     B_in = _input_columns(model, modes.input_labels, B)
     lam, V = np.linalg.eig(A)
