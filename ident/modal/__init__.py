@@ -1,3 +1,55 @@
 """Signal processing and modes (pipeline step 2): FRF estimation from a recording, modal extraction
 (LSCF, ERA, LSFD), modal scaling, mode-shape expansion and their plots.
+
+Modules
+-------
+expansion
+    Mode shapes between measured DOFs and model DOFs: mode pairing (MAC) and expansion.
+extraction
+    Modal parameter extraction: poly-reference LSCF (PolyMAX) with LSFD, ERA, stabilization.
+frf
+    Frequency response functions from time data: H1 and H2 with Welch averaging, and coherence.
+plots
+    Figures of a modal test: stabilization diagram, FRF magnitude and phase, coherence.
+scaling
+    Modal scaling from measured residues: the input matrix of an identified model.
 """
+
+from ident.foundation.lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "ModePairing": "ident.modal.expansion",
+    "coordinates_from_outputs": "ident.modal.expansion",
+    "expand_dynamic": "ident.modal.expansion",
+    "expand_serep": "ident.modal.expansion",
+    "pair_modes": "ident.modal.expansion",
+    "METHODS": "ident.modal.extraction",
+    "PoleCluster": "ident.modal.extraction",
+    "STATUS_LABELS": "ident.modal.extraction",
+    "SelectionCriteria": "ident.modal.extraction",
+    "StabilizationDiagram": "ident.modal.extraction",
+    "era": "ident.modal.extraction",
+    "extract_modes": "ident.modal.extraction",
+    "impulse_response": "ident.modal.extraction",
+    "lscf": "ident.modal.extraction",
+    "lsfd": "ident.modal.extraction",
+    "mac": "ident.modal.extraction",
+    "modes_from_state_space": "ident.modal.extraction",
+    "mpc": "ident.modal.extraction",
+    "real_normal_shapes": "ident.modal.extraction",
+    "refine_poles": "ident.modal.extraction",
+    "select_poles": "ident.modal.extraction",
+    "ESTIMATORS": "ident.modal.frf",
+    "WINDOWS": "ident.modal.frf",
+    "WelchAverager": "ident.modal.frf",
+    "detect_impacts": "ident.modal.frf",
+    "estimate_frf": "ident.modal.frf",
+    "frf_from_recording": "ident.modal.frf",
+    "segment_starts": "ident.modal.frf",
+    "plot_coherence": "ident.modal.plots",
+    "plot_frf": "ident.modal.plots",
+    "plot_stabilization": "ident.modal.plots",
+    "save_figure": "ident.modal.plots",
+    "ModalScaling": "ident.modal.scaling",
+    "scale_to_residues": "ident.modal.scaling",
+})
