@@ -39,8 +39,10 @@ from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
-from ident.modal.extraction import ModalResult, modes_from_state_space
-from ident.recording.writer import ChannelInfo, RecordingWriter, TestSetup
+from ident.modal.extraction import modes_from_state_space
+from ident.recording.datasets import ModalResult
+from ident.recording.setup import ChannelInfo, TestSetup
+from ident.recording.writer import RecordingWriter
 
 __all__ = ["EXCITATIONS", "SimulatedTest", "TestSystem", "simulate_test"]
 
@@ -179,7 +181,8 @@ class TestSystem:
         recovery : bool, keyword-only
             Measure the velocities ``z' = T q'`` of the recovery DOFs (unit of ``z`` per s).
         """
-        A, B, C = model.state_space()
+        plant = model.state_space()
+        A, B, C = plant.A, plant.B, plant.C
         n = model.n_dof
         cols, inputs = [], []
         if actuators:

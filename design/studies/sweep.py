@@ -55,7 +55,7 @@ import os
 import time
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
@@ -64,7 +64,7 @@ import pandas as pd
 import scipy.linalg
 import scipy.stats
 
-from design.compensators.lqg import match_modes
+from design.analysis.mode_matching import match_modes
 from design.solvers.output_feedback import (
     METHODS,
     NoStabilizingGainError,
@@ -257,11 +257,14 @@ class PlacementSweep(Sweep):
     structure: str = "full"
     method: str = "newton"
     n_modes: int = 5
+    # (patch, key) edited by each grid axis, derived from ``grid`` in __post_init__
+    _targets: tuple[tuple[str, str], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.grid:
             raise InputError("grid must vary at least one patch key")
         names = {p.get("name") for p in self.description.get("patches", [])}
+        targets = []
         for name, values in self.grid:
             key = name.rsplit(" [", 1)[0]
             patch, _, attr = key.rpartition(".")
@@ -272,6 +275,8 @@ class PlacementSweep(Sweep):
                 raise InputError(f"grid: {name!r}: must be '<patch>.<key> [unit]' with key one "
                                  f"of {sorted(PATCH_KEYS)}")
             _floats(values, f"grid[{key!r}]")
+            targets.append((patch, attr))
+        object.__setattr__(self, "_targets", tuple(targets))
         check_choice(self.reduction, "reduction", REDUCTIONS)
         check_choice(self.method, "method", METHODS)
         _structure(self.structure, 1, 1)
@@ -367,8 +372,7 @@ class PlacementSweep(Sweep):
         """The edited, validated description of one point (``DescriptionError`` if invalid)."""
         raw = copy.deepcopy(self.description)
         patches = raw.get("patches", [])
-        for name, _ in self.grid:
-            patch, _, attr = name.rsplit(" [", 1)[0].rpartition(".")  # checked on construction
+        for (name, _), (patch, attr) in zip(self.grid, self._targets, strict=True):
             table = next(p for p in patches if p.get("name") == patch)
             table[attr] = float(params[name])
         if self.max_element_length is not None:
@@ -389,7 +393,8 @@ class PlacementSweep(Sweep):
             model = build_model(desc, reduction=self.reduction)
         except DescriptionError as exc:
             return {"status": "invalid", "message": str(exc)}
-        A, B, C = model.state_space()
+        plant = model.state_space()
+        A, B, C = plant.A, plant.B, plant.C
         Q = scipy.linalg.block_diag(model.K, model.M)
         X0 = scipy.linalg.block_diag(np.linalg.inv(model.K), np.linalg.inv(model.M))
         X0 = 0.5 * (X0 + X0.T)
@@ -578,8 +583,8 @@ class RobustnessSweep(Sweep):
         s_w = np.broadcast_to(np.asarray(self.frequency_std), (k,))
         s_z = np.broadcast_to(np.asarray(self.damping_std), (k,))
         e_w, e_z = rng.standard_normal(k), rng.standard_normal(k)
-        e_b = rng.standard_normal((self.B.shape[1],))
-        e_c = rng.standard_normal((self.C.shape[0],))
+        e_b = rng.standard_normal(int(self.B.shape[1]))
+        e_c = rng.standard_normal(int(self.C.shape[0]))
         new = lam.copy()
         for i_pair, sw, sz, ew, ez in zip(pairs, s_w, s_z, e_w, e_z, strict=True):
             omega = abs(lam[i_pair]) * (1 + sw * ew)

@@ -11,8 +11,8 @@ import numpy as np
 
 from ident.foundation.errors import InputError
 from ident.foundation.figures import axes
-from ident.modal.extraction import STATUS_LABELS, ModalResult, StabilizationDiagram
-from ident.modal.frf import FRFData
+from ident.modal.extraction import STATUS_LABELS, StabilizationDiagram
+from ident.recording.datasets import FRFData, ModalResult
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -4,8 +4,8 @@ Eigenvalues and mode shapes do not fix the scale of a mode: every mode of ``(M, 
 multiplied by its own factor ``s_r`` without changing them, and with it the modal mass and the
 response to the actuators (``B = -M^-1 K_D``). A design on the model needs that response, and
 the FRFs from the actuators measure it: the residue of mode ``r`` at the measured outputs and
-references is ``R_r = phi_r L_r^T`` (:class:`ident.modal.ModalResult`). This module rescales each
-mode of an identified model so that its residues match the measured ones:
+references is ``R_r = phi_r L_r^T`` (:class:`ident.recording.datasets.ModalResult`). This module
+rescales each mode of an identified model so that its residues match the measured ones:
 
 .. math::
 
@@ -43,7 +43,7 @@ import scipy.linalg
 
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
-from ident.modal.extraction import ModalResult
+from ident.recording.datasets import ModalResult
 
 __all__ = ["ModalScaling", "scale_to_residues"]
 
@@ -128,7 +128,8 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
         # ModalResult fills in default labels on construction
         raise TypeError("modes.dof_labels or input_labels is None: not a ModalResult as "
                         "constructed")
-    A, B, _ = model.state_space()
+    plant = model.state_space()
+    A, B = plant.A, plant.B
     C_out = _output_rows(model, modes.dof_labels)
     B_in = _input_columns(model, modes.input_labels, B)
     lam, V = np.linalg.eig(A)

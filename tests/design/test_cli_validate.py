@@ -15,7 +15,7 @@ from design.cli import main
 from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
 from ident.foundation.provenance import file_sha256, package_version
-from ident.recording.writer import ChannelInfo
+from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
 RATIOS = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)  # Table 6, no control
@@ -49,7 +49,8 @@ def files(data_dir, tmp_path_factory):
     Mp = model.M @ Phi[:, 0]
     K = model.K + (1.05**2 - 1) * w2[0] * np.outer(Mp, Mp)
     wrong = model.replace(K=0.5 * (K + K.T))
-    A, B, C = model.state_space()
+    plant = model.state_space()
+    A, B, C = plant.A, plant.B, plant.C
     tip = model.recovery_outputs(quantity="velocity")[[model.recovery_labels.index("tip")]]
     system = TestSystem(
         A=A, B=B, C=np.vstack([C, tip]),

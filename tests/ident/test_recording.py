@@ -12,20 +12,13 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
-from ident.modal.extraction import ModalResult
-from ident.modal.frf import FRFData
-from ident.recording.writer import (
-    ChannelInfo,
-    Recording,
-    RecordingError,
-    RecordingWriter,
-    TestSetup,
-    TruncatedRecordingError,
-    UnitError,
-    add_to_recording,
-    normalize_unit,
-    repair_recording,
-)
+from ident.foundation.units import UnitError, normalize_unit
+from ident.recording.datasets import FRFData, ModalResult
+from ident.recording.profile import RecordingError, TruncatedRecordingError
+from ident.recording.reader import Recording
+from ident.recording.repair import add_to_recording, repair_recording
+from ident.recording.setup import ChannelInfo, TestSetup
+from ident.recording.writer import RecordingWriter
 
 NAMES = ("force", "acc1", "acc2")
 
