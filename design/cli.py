@@ -492,7 +492,12 @@ def _validate(args: argparse.Namespace) -> int:
         if std.size not in (1, model.n_sensors) or not np.all(np.isfinite(std) & (std > 0)):
             raise InputError(f"--noise-std must be one positive value or {model.n_sensors} (one "
                              f"per sensor), V; got {','.join(f'{v:g}' for v in std)}")
-        V = np.diag(np.broadcast_to(std, (model.n_sensors,)) ** 2)
+        with np.errstate(over="ignore", under="ignore"):
+            var = np.broadcast_to(std, (model.n_sensors,)) ** 2
+        if not np.all(np.isfinite(var) & (var >= np.finfo(float).tiny)):
+            raise InputError(f"--noise-std {','.join(f'{v:g}' for v in std)} V: its square, the "
+                             "noise variance, over- or underflows double precision")
+        V = np.diag(var)
     result, zm = innovations_from_recording(
         model, args.recording, sensors=sensors, references=references, group=group,
         measured=measured, V=V, snr_db=args.snr_db, threshold=args.threshold,

@@ -306,7 +306,16 @@ def noise_covariance_from_snr(y: np.ndarray, snr_db: float) -> np.ndarray:
     if not math.isfinite(snr_db):
         raise InputError(f"snr_db must be a finite number, got {snr_db!r}")
     rms2 = np.mean(y * y, axis=0)
-    return np.diag(rms2 * 10 ** (-float(snr_db) / 10))
+    if not np.all(rms2 > 0):
+        raise InputError(f"sensor channel {int(np.argmin(rms2)) + 1} of y is zero: its noise "
+                         "cannot be stated as a signal-to-noise ratio (give V)")
+    with np.errstate(over="ignore", under="ignore"):
+        var = rms2 * np.float64(10.0) ** (-float(snr_db) / 10)
+    if not np.all(np.isfinite(var) & (var >= np.finfo(float).tiny)):
+        raise InputError(f"snr_db = {snr_db:g} dB: the noise variance rms^2 10^(-snr/10) "
+                         f"{'overflows' if snr_db < 0 else 'underflows'} double precision "
+                         "(the filter works up to about 80 dB)")
+    return np.diag(var)
 
 
 def free_decay_segments(
@@ -458,21 +467,26 @@ def innovations_test(
     x_post = np.full((N, n), np.nan)
     used = np.zeros(N, dtype=bool)
     stat_segments = []
+    lost = ("the filter's innovation covariance lost positive definiteness: V is too small "
+            "against the signal (see the notes; at most about 80 dB)")
     for a, b in segs:
         kappa = 1e2 * float(np.max(y[a:b] ** 2)) / CD2C
-        run = run_kalman_filter(
-            Ad, C, Wd, V, y[a:b], Bd=None if u is None else Bd,
-            u=None if u is None else u[a:b], P0=kappa * D2,
-        )
+        try:
+            # overflow or NaN in the covariance update is the same breakdown, seen earlier
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                run = run_kalman_filter(
+                    Ad, C, Wd, V, y[a:b], Bd=None if u is None else Bd,
+                    u=None if u is None else u[a:b], P0=kappa * D2,
+                )
+        except FloatingPointError as exc:
+            raise InputError(f"{lost} ({exc})") from exc
         nu[a:b] = run.innovations
         nis[a:b] = run.nis
         x_post[a:b] = run.x_post
         try:
             L = np.linalg.cholesky(run.S)  # (len, r, r)
         except np.linalg.LinAlgError as exc:
-            raise InputError(
-                "the filter's innovation covariance lost positive definiteness: V is too small "
-                "against the signal (see the notes; at most about 80 dB)") from exc
+            raise InputError(lost) from exc
         e[a:b] = np.stack([scipy.linalg.solve_triangular(Lk, v, lower=True)
                            for Lk, v in zip(L, run.innovations, strict=True)])
         if b - a - skip > lags:

@@ -36,7 +36,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from ident.foundation.errors import InputError
+from ident.foundation.errors import InputError, NumericalError
 from ident.foundation.validation import ShapeError, as_float_array, check_symmetric
 
 __all__ = [
@@ -101,6 +101,18 @@ def _mode_count(n_modes: int | None, n: int, *, required: bool) -> int:
     return n_modes
 
 
+def _mass_scale(M: np.ndarray) -> str:
+    """What the eigenvalues of a dense symmetric M say about its definiteness."""
+    w = np.linalg.eigvalsh(0.5 * (M + M.T)) if np.all(np.isfinite(M)) else None
+    if w is None:
+        return "M has entries that are not finite"
+    if w[-1] <= 0:
+        return "M has no positive eigenvalue"
+    return (f"its eigenvalues span {w[0]:.3g} .. {w[-1]:.3g}: double precision holds about "
+            "15 digits, so a mass, inertia or density 1e15 times the rest of the model's "
+            "leaves the smallest ones as round-off")
+
+
 def normal_modes(
     M: np.ndarray | scipy.sparse.sparray | scipy.sparse.spmatrix,
     K: np.ndarray | scipy.sparse.sparray | scipy.sparse.spmatrix,
@@ -135,14 +147,30 @@ def normal_modes(
         n_modes = _mode_count(n_modes, n, required=isinstance(M, _SPARSE))
         if n_modes >= n - 1:
             raise InputError(f"the sparse solver finds at most n - 2 = {n - 2} modes")
-        lam, phi = scipy.sparse.linalg.eigsh(Ks, k=n_modes, M=Ms, sigma=sigma, which="LM")
+        try:
+            lam, phi = scipy.sparse.linalg.eigsh(Ks, k=n_modes, M=Ms, sigma=sigma, which="LM")
+        except scipy.sparse.linalg.ArpackError as exc:
+            raise NumericalError(
+                f"the sparse eigensolver found no {n_modes} modes about sigma = {sigma:g} "
+                f"(rad/s)^2 ({exc})") from exc
+        except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+            if "singular" not in str(exc):
+                raise
+            raise NumericalError(
+                f"K - sigma M is singular at sigma = {sigma:g} (rad/s)^2 ({exc}): shift sigma "
+                "off the eigenvalues (below zero for rigid-body modes)") from exc
         order = np.argsort(lam)
         lam, phi = lam[order], phi[:, order]
         # eigsh returns M-orthonormal vectors already; normalize again against round-off
         phi = phi / np.sqrt(np.einsum("ik,ik->k", phi, Ms @ phi))
     else:
         n_modes = _mode_count(n_modes, M.shape[0], required=False)
-        lam, phi = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
+        try:
+            lam, phi = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
+        except np.linalg.LinAlgError as exc:
+            raise NumericalError(
+                f"the mass matrix M is not positive definite to working precision ({exc}); "
+                f"{_mass_scale(np.asarray(M, dtype=float))}") from exc
     return NormalModes(omega=np.sqrt(np.clip(lam, 0.0, None)), phi=phi, lam=lam)
 
 

@@ -45,7 +45,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from ident.foundation.errors import InputError
+from ident.foundation.errors import InputError, NumericalError
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.recording.datasets import FRFData, ModalResult
 
@@ -286,9 +286,10 @@ def modes_from_state_space(
     keep = lam.imag > 0
     phi = C @ Psi[:, keep]
     L = (Linv[keep] @ B).astype(complex)
-    phi, L = _normalize(phi, L)
+    phi, L_norm = _normalize(phi, L)
     return ModalResult(
-        lam=lam[keep], phi=phi, dof_labels=dof_labels, L=L, input_labels=input_labels,
+        lam=lam[keep], phi=phi, dof_labels=None if dof_labels is None else tuple(dof_labels),
+        L=L_norm, input_labels=None if input_labels is None else tuple(input_labels),
         quality={"mpc": mpc(phi)}, method="model", source=source,
     )
 
@@ -413,12 +414,12 @@ def select_poles(diagram: StabilizationDiagram) -> list[PoleCluster]:
         f_sel = float(np.median([m[0] for m in upper]))
         z_sel = float(np.median([-m[2].real / abs(m[2]) for m in upper]))
         w = 2 * np.pi * f_sel
-        lam = complex(-z_sel * w, w * math.sqrt(1.0 - z_sel**2))
+        lam_sel = complex(-z_sel * w, w * math.sqrt(1.0 - z_sel**2))
         ref = min(upper, key=lambda m: abs(m[0] - f_sel))[3]
         macs = [mac(m[3], ref)[0, 0] for m in cl]
         out.append(
             PoleCluster(
-                lam=lam, vector=ref, n_stable=len(cl),
+                lam=lam_sel, vector=ref, n_stable=len(cl),
                 f_scatter=float(np.std(f_all) / np.mean(f_all)),
                 zeta_scatter=float(np.std(z_all) / np.mean(z_all)),
                 mac_consistency=float(min(macs)),
@@ -477,6 +478,29 @@ def _lscf_poles(r, s, t, n: int, n_max: int, dt: float) -> tuple[np.ndarray, np.
     with np.errstate(divide="ignore"):
         lam = np.log(z.astype(complex)) / dt
     return lam, V[:m].T  # the first block row of the eigenvectors is v (the z^0 term)
+
+
+def _lscf_lines_needed(f: np.ndarray, hi: float, n: int, l: int, m: int) -> int:
+    """Fewest lines on which the order-``n`` LSCF equations of ``l x m`` FRFs can be regular.
+
+    Each output's FRFs give two real equations per line (one at ``f = fmax``, where
+    ``z = -1`` is real); its numerator takes ``n + 1`` of them, and the ``n m`` free
+    denominator coefficients of each column need what the ``l`` outputs leave:
+    ``l (2 n_f - e - n - 1) >= n m`` with ``e`` = 1 when a line lies at ``fmax``.
+    """
+    e = int(f.size > 0 and f[-1] == hi)
+    return math.ceil((n + 1 + e + n * m / l) / 2)
+
+
+def _check_lsfd_lines(band: FRFData, n_poles: int, residuals: bool, lo: float, hi: float) -> None:
+    """LSFD fits 2 real residue coefficients per pole (and 5 residual terms) on 2 per line."""
+    unknowns = 2 * n_poles + (5 if residuals else 0)
+    if 2 * band.f.size < unknowns:
+        raise InputError(
+            f"the band {lo:g}-{hi:g} Hz holds {band.f.size} frequency lines; fitting "
+            f"{n_poles} modes{' and the residual terms' if residuals else ''} needs at least "
+            f"{math.ceil(unknowns / 2)}: widen the band (fmin, fmax)"
+        )
 
 
 def _check_orders(orders: Sequence[int] | None, max_order: int, step: int, low: int) -> list[int]:
@@ -542,11 +566,30 @@ def lscf(
     band, lo, hi = _band(frf, fmin, fmax)
     order_list = _check_orders(orders, max_order, 1, 1)
     n_max = order_list[-1]
+    n_f, l, m = band.H.shape
+    where = f"the band {lo:g}-{hi:g} Hz holds {n_f} frequency lines"
+    need = _lscf_lines_needed(band.f, hi, n_max, l, m)
+    if n_f < need:
+        raise InputError(
+            f"{where}; the order-{n_max} LSCF fit of {l} responses x {m} references needs at "
+            f"least {need}: widen the band (fmin, fmax) or lower the highest order (max_order)"
+        )
+    if not np.any(band.H):
+        raise InputError(f"{where}, and every FRF is zero on them: nothing to fit")
     dt = 1.0 / (2.0 * hi)
     r, s, t = _lscf_lag_sums(band.omega, band.H, dt, n_max)
     sweep = []
     for n in order_list:
-        lam, L = _lscf_poles(r, s, t, n, n_max, dt)
+        try:
+            lam, L = _lscf_poles(r, s, t, n, n_max, dt)
+        except np.linalg.LinAlgError as exc:
+            # the polynomial basis z^0..z^n is nearly collinear on a narrow band (z = e^(j w dt)
+            # spans an arc of pi (fmax - fmin) / fmax): its normal equations are singular
+            raise NumericalError(
+                f"{where}; its order-{n} LSCF normal equations are singular ({exc}): the band "
+                f"is too narrow for orders up to {n_max}; widen the band (fmin, fmax) or lower "
+                "the highest order (max_order)"
+            ) from exc
         sweep.append((n, lam + frf.window_decay, L))
     diagram = _diagram(sweep, lo, hi, "lscf", criteria)
     return _finish(frf, diagram, lo, hi, residuals, refine, {"max_order": n_max, "dt": dt})
@@ -637,8 +680,9 @@ def lsfd(
         factors (``R_r = phi_r L_r^T``), ``mpc`` (N,), ``rank1_error`` (N,), ``fit_error`` (the
         relative 2-norm misfit of all FRFs in the band).
     """
-    band, _, _ = _band(frf, fmin, fmax)
+    band, lo, hi = _band(frf, fmin, fmax)
     lam = as_float_array(lam, "lam", ndim=1, allow_complex=True).astype(complex)
+    _check_lsfd_lines(band, lam.size, residuals, lo, hi)
     # the measured FRF has every pole shifted by -window_decay (exponential window)
     Acplx = _lsfd_design(band.omega, lam - frf.window_decay, residuals)
     n_f, l, m = band.H.shape
@@ -648,8 +692,8 @@ def lsfd(
     fitted = (Acplx @ coef).reshape(n_f, l, m)
     fit_error = float(np.linalg.norm(fitted - band.H) / np.linalg.norm(band.H))
     phi, L, err = _rank_one(R)
-    phi, L = _normalize(phi, L)
-    return {"R": R, "phi": phi, "L": L, "mpc": mpc(phi), "rank1_error": err,
+    phi, L_norm = _normalize(phi, L)
+    return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
             "fit_error": fit_error}
 
 
@@ -701,11 +745,12 @@ def refine_poles(
         ``cost_ratio``).
     info : dict
     """
-    band, _, _ = _band(frf, fmin, fmax)
+    band, lo, hi = _band(frf, fmin, fmax)
     lam = as_float_array(lam, "lam", ndim=1, allow_complex=True).astype(complex)
     N = lam.size
     if N == 0:
         return lam, {"converged": False, "reason": "no poles", "nfev": 0, "cost_ratio": 1.0}
+    _check_lsfd_lines(band, N, residuals, lo, hi)
     n_f, l, m = band.H.shape
     rhs = band.H.reshape(n_f, l * m)
     Y = np.vstack([rhs.real, rhs.imag])
@@ -751,7 +796,7 @@ def refine_poles(
     sol = least_squares(residual, x0, jac=jacobian, method="lm", x_scale="jac",
                         max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     new = w_ref * (-sol.x[:N] + 1j * sol.x[N:])
-    info = {"converged": bool(sol.success), "nfev": int(sol.nfev),
+    info: dict[str, Any] = {"converged": bool(sol.success), "nfev": int(sol.nfev),
             "cost_ratio": float(np.sum(sol.fun**2) / max(np.sum(r0**2), 1e-300)),
             "reason": sol.message}
     moved = np.abs(np.abs(new) - np.abs(lam)) > 0.01 * np.abs(lam)
@@ -863,6 +908,14 @@ def era(
         if Y.ndim != 3:
             raise ShapeError(f"data must be (n_t, l) or (n_t, l, q), got shape {Y.shape}")
     fs = float(fs)
+    lo = 0.0 if fmin is None else float(fmin)
+    hi = fs / 2 if fmax is None else float(fmax)
+    if not 0 <= lo < hi:
+        raise InputError(f"the band must satisfy 0 <= fmin < fmax, got fmin={lo:g}, "
+                         f"fmax={hi:g} Hz")
+    if lo >= fs / 2:
+        raise InputError(f"the band {lo:g}-{hi:g} Hz lies beyond the data, which end at "
+                         f"fs/2 = {fs / 2:g} Hz: lower fmin")
     stop = Y.shape[0] if n_samples is None else start + int(n_samples)
     if not 0 <= start < stop <= Y.shape[0]:
         raise InputError(f"start={start}, n_samples={n_samples} do not fit {Y.shape[0]} samples")
@@ -882,7 +935,19 @@ def era(
         )
     H0 = _hankel(Y, rows, cols, 0)
     H1 = _hankel(Y, rows, cols, 1)
-    U, sv, Vt = np.linalg.svd(H0, full_matrices=False)
+    try:
+        U, sv, Vt = np.linalg.svd(H0, full_matrices=False)
+    except np.linalg.LinAlgError as exc:
+        raise NumericalError(f"ERA: the SVD of the {H0.shape[0]} x {H0.shape[1]} Hankel matrix "
+                             f"of the data did not converge ({exc})") from exc
+    zero = int(np.sum(sv[:n_max] == 0))  # exactly: only for exactly rank-deficient data
+    if zero:
+        rank = n_max - zero
+        raise InputError(
+            "ERA: the data are zero" if rank == 0 else
+            f"ERA: the Hankel matrix of the data has rank {rank}, below the highest order "
+            f"{n_max}: lower max_order to at most {rank}"
+        )
     sweep = []
     for n in order_list:
         s_half = np.sqrt(sv[:n])
@@ -892,8 +957,6 @@ def era(
         with np.errstate(divide="ignore"):
             lam = np.log(z.astype(complex)) * fs
         sweep.append((n, lam + decay, (Cd @ Psi).T))
-    lo = 0.0 if fmin is None else float(fmin)
-    hi = fs / 2 if fmax is None else float(fmax)
     diagram = _diagram(sweep, lo, hi, "era", criteria)
     clusters = select_poles(diagram)
     labels = tuple(f"y{i + 1}" for i in range(l)) if dof_labels is None else tuple(dof_labels)
@@ -933,11 +996,11 @@ def _time_domain_residues(Y: np.ndarray, lam: np.ndarray, fs: float):
     coef, *_ = np.linalg.lstsq(A, Y.reshape(n_t, l * q), rcond=None)
     R = (coef[:N] + 1j * coef[N:]).reshape(N, l, q)
     fit_error = float(
-        np.linalg.norm(A @ coef - Y.reshape(n_t, l * q)) / max(np.linalg.norm(Y), 1e-300)
+        np.linalg.norm(A @ coef - Y.reshape(n_t, l * q)) / max(float(np.linalg.norm(Y)), 1e-300)
     )
     phi, L, err = _rank_one(R)
-    phi, L = _normalize(phi, L)
-    return phi, L, err, fit_error
+    phi, L_norm = _normalize(phi, L)
+    return phi, L_norm, err, fit_error
 
 
 # ---------------------------------------------------------------------------------------------

@@ -106,3 +106,60 @@ def test_help_documents_the_exit_statuses():
     text = " ".join(proc.stdout.split())
     assert "--debug" in text
     assert "2 bad input" in text and "70 internal error" in text
+
+
+# ---------------------------------------------------------------------------------------------
+# Numerical failures on the shipped recording are messages about the input
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def shipped_frf(data_dir, tmp_path_factory):
+    """The shipped recording with its H1 FRFs (piezo frf --into), and its truth model."""
+    rec = tmp_path_factory.mktemp("shipped") / "rec.mcap"
+    assert main(["frf", str(data_dir / "recording" / "paper_beam_test.mcap"), "--into",
+                 str(rec)]) == 0
+    return rec, data_dir / "recording" / "truth_model.npz"
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["modes", "{rec}", "--fmin", "3900", "--fmax", "3905", "-o", "{tmp}/m.csv"],
+         "the band 3900-3905 Hz holds 11 frequency lines; the order-60 LSCF fit of 9 responses "
+         "x 2 references needs at least 38: widen the band"),
+        (["modes", "{rec}", "--method", "era", "--fmin", "5000", "--fmax", "6000", "-o",
+          "{tmp}/m.csv"],
+         "the band 5000-6000 Hz lies beyond the data, which end at fs/2 = 4096 Hz"),
+        (["identify", "{rec}", "--beam", "{beam}", "--fmin", "3900", "--fmax", "3905", "-o",
+          "{tmp}/m.npz"],
+         "the band 3900-3905 Hz holds 11 frequency lines; the order-60 LSCF fit of 7 responses"),
+        (["validate", "{model}", "{rec}", "--snr-db", "1e6", "--out", "{tmp}/v"],
+         "snr_db = 1e+06 dB: the noise variance rms^2 10^(-snr/10) underflows"),
+        (["validate", "{model}", "{rec}", "--noise-std", "1e300", "--out", "{tmp}/v"],
+         "--noise-std 1e+300 V: its square, the noise variance, over- or underflows"),
+    ],
+    ids=["lscf band too narrow", "era band beyond the data", "identify band too narrow",
+         "validate snr underflow", "validate noise-std overflow"],
+)
+def test_numerical_failures_are_one_line_about_the_input(shipped_frf, data_dir, tmp_path,
+                                                         capsys, argv, match):
+    rec, model = shipped_frf
+    beam = data_dir / "beam" / "paper_beam.toml"
+    args = [a.format(rec=rec, model=model, beam=beam, tmp=tmp_path) for a in argv]
+    capsys.readouterr()
+    assert main(args) == EXIT_INPUT
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("piezo: error: ") and match in lines[0], lines[0]
+    assert "Traceback" not in captured.err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_a_band_too_narrow_from_the_shell(shipped_frf, tmp_path):
+    rec, _ = shipped_frf
+    proc = subprocess.run([sys.executable, "-m", "design", "modes", str(rec), "--fmin", "3900",
+                           "--fmax", "3905", "-o", str(tmp_path / "m.csv")],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == EXIT_INPUT
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "holds 11 frequency lines" in proc.stderr

@@ -4,6 +4,8 @@ their distributions; free-decay segments; virtual sensing of the tip velocity.""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -20,6 +22,7 @@ from design.analysis.innovations import (
 )
 from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
+from ident.foundation.errors import InputError
 from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test
 
@@ -219,3 +222,31 @@ def test_nis_blocks_follow_the_segments_and_p_values_print(model, recording):
         t = table.loc[table["segment"] == k + 1, "t [s]"]
         assert start * res.dt <= t.min() and t.max() < stop * res.dt
     assert format_p_value(0.0) == "p < 1e-300" and format_p_value(0.2041) == "p = 0.204"
+
+
+@pytest.mark.parametrize(("snr_db", "what"), [(1e6, "underflows"), (-4000.0, "overflows")])
+def test_an_snr_beyond_double_precision_is_named(snr_db, what):
+    match = re.escape(f"snr_db = {snr_db:g} dB: the noise variance rms^2 10^(-snr/10) {what} "
+                      "double precision")
+    with pytest.raises(InputError, match=match):
+        noise_covariance_from_snr(np.ones((10, 2)), snr_db)
+
+
+@pytest.mark.parametrize("v", [1e-30, 1e-320])
+def test_a_noise_far_below_the_signal_is_bad_input_without_warnings(model, v):
+    """Below ~1e-10 of the prior the covariance update loses definiteness (the Cholesky of S
+    fails); far below it the update overflows first (1e-320: NaN in filterpy's products).
+    Both are the same InputError, and no RuntimeWarning escapes (filterwarnings = error)."""
+    plant = model.state_space()
+    A, C = plant.A, plant.C
+    dt = 1 / FS
+    x0 = np.linalg.solve(model.K, model.recovery[model.recovery_labels.index("tip")])
+    x = np.concatenate([x0 * 1e-3 / x0.max(), np.zeros(5)])
+    Ad = scipy.linalg.expm(A * dt)
+    X = [x]
+    for _ in range(499):
+        X.append(Ad @ X[-1])
+    y = np.array(X) @ C.T
+    with pytest.raises(InputError, match="the filter's innovation covariance lost positive "
+                       "definiteness: V is too small against the signal"):
+        innovations_test(A, C, y, dt=dt, V=v * np.eye(2))

@@ -118,3 +118,19 @@ def test_toml_writer_round_trips_the_paper_file(data_dir):
     with open(data_dir / "beam" / "paper_beam.toml", "rb") as fh:
         raw = tomllib.load(fh)
     assert tomllib.loads(_toml(raw)) == raw
+
+
+def test_a_mass_out_of_scale_is_one_line_about_the_mass_matrix(data_dir, tmp_path, capsys):
+    """A 1e16 kg tip mass on a 60 g beam: M is not definite in double precision, and eigh's
+    LinAlgError becomes a NumericalError saying so (exit 2, not an internal error)."""
+    with open(data_dir / "beam" / "paper_beam.toml", "rb") as fh:
+        raw = tomllib.load(fh)
+    raw["point_masses"] = [{"name": "anvil", "position": 0.2286, "mass": 1e16}]
+    path = tmp_path / "anvil.toml"
+    path.write_text(_toml(raw), encoding="utf-8")
+    assert main(["beam", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("piezo: error: the mass matrix M is not positive definite to "
+                             "working precision")
+    assert "its eigenvalues span" in err[0] and "mass, inertia or density" in err[0]

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from ident.foundation.errors import InputError, NumericalError
 from ident.modal.extraction import (
     STATUS_LABELS,
     SelectionCriteria,
@@ -16,6 +17,7 @@ from ident.modal.extraction import (
     mac,
     modes_from_state_space,
     mpc,
+    refine_poles,
 )
 from ident.recording.datasets import FRFData, ModalResult
 
@@ -244,3 +246,81 @@ def test_real_normal_shapes_undo_a_complex_factor():
     # the residual imaginary parts are 1e-3: the real shapes agree to that order
     assert np.allclose(out, psi, atol=5e-3)
     assert np.allclose(out[np.argmax(np.abs(out), axis=0), np.arange(3)], 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs a fit cannot use: the message says what about the input, and what to change
+# ---------------------------------------------------------------------------------------------
+def _zero_frf() -> FRFData:
+    return FRFData(f=F, H=np.zeros((F.size, 3, 2)), output_dofs=("1+Z", "2+Z", "3+Z"),
+                   input_dofs=("1+Z", "3+Z"))
+
+
+@pytest.mark.parametrize(
+    ("fit", "match"),
+    [
+        # 11 lines, 3 x 2 FRFs: 3 (2 n_f - 1 - 21) >= 40 needs n_f >= 18
+        (lambda: lscf(_frf(), fmin=100.0, fmax=101.0, max_order=20),
+         r"the band 100-101 Hz holds 11 frequency lines; the order-20 LSCF fit of 3 responses "
+         r"x 2 references needs at least 18: widen the band \(fmin, fmax\) or lower the "
+         r"highest order \(max_order\)"),
+        (lambda: extract_modes(_frf(), fmin=100.0, fmax=101.0, max_order=20),
+         r"holds 11 frequency lines; the order-20 LSCF fit .* needs at least 18"),
+        (lambda: lscf(_zero_frf(), fmin=1.0, fmax=300.0, max_order=20),
+         r"the band 1-300 Hz holds 2991 frequency lines, and every FRF is zero on them"),
+        (lambda: era(_frf(), fmin=400.0, fmax=500.0, max_order=20, start=1),
+         r"the band 400-500 Hz lies beyond the data, which end at fs/2 = 300 Hz: lower fmin"),
+        (lambda: extract_modes(_frf(), method="era", fmin=400.0, fmax=500.0),
+         r"lies beyond the data"),
+        (lambda: era(_zero_frf(), max_order=20, start=1), r"ERA: the data are zero"),
+        # 3 poles: 6 residue coefficients and 5 residual terms on 2 x 4 real equations
+        (lambda: lsfd(_frf(), _truth().lam, fmin=99.95, fmax=100.35),
+         r"the band 99.95-100.35 Hz holds 4 frequency lines; fitting 3 modes and the residual "
+         r"terms needs at least 6: widen the band"),
+        (lambda: refine_poles(_frf(), _truth().lam, fmin=99.95, fmax=100.35),
+         r"holds 4 frequency lines; fitting 3 modes"),
+    ],
+)
+def test_inputs_a_fit_cannot_use_are_named(fit, match):
+    with pytest.raises(InputError, match=match):
+        fit()
+
+
+def test_a_singular_lscf_order_is_a_numerical_error_about_the_band(monkeypatch):
+    """numpy's LinAlgError (a ValueError) never leaves lscf: it says which order, which band."""
+    from ident.modal import extraction
+
+    def singular(r, s, t, n, n_max, dt):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(extraction, "_lscf_poles", singular)
+    match = (r"the band 1-300 Hz holds 2991 frequency lines; its order-1 LSCF normal equations "
+             r"are singular \(Singular matrix\): the band is too narrow for orders up to 20; "
+             r"widen the band")
+    with pytest.raises(NumericalError, match=match) as info:
+        lscf(_frf(), fmin=1.0, fmax=300.0, max_order=20)
+    assert not isinstance(info.value, ValueError)
+    assert isinstance(info.value.__cause__, np.linalg.LinAlgError)
+
+
+@pytest.mark.parametrize(
+    ("n", "l", "m", "at_fmax", "need"),
+    [
+        (60, 9, 2, True, 38),   # the shipped test's 9 x 2 FRFs at the default order
+        (60, 7, 2, True, 40),   # piezo identify's 7 accelerometers
+        (20, 3, 2, True, 18),
+        (20, 3, 2, False, 18),
+        (21, 3, 2, False, 18),  # exactly: 3 (36 - 22) = 42 = 21 x 2
+        (1, 1, 1, False, 2),
+    ],
+)
+def test_lines_needed_count_the_real_equations(n, l, m, at_fmax, need):
+    """l (2 n_f - e - n - 1) >= n m: each output's 2 n_f real equations (one fewer for the
+    real line at fmax) less its n + 1 numerator coefficients hold the n m denominator ones."""
+    from ident.modal.extraction import _lscf_lines_needed
+
+    f = np.array([1.0, 2.0]) if at_fmax else np.array([1.0, 1.5])
+    assert _lscf_lines_needed(f, 2.0, n, l, m) == need
+    n_f = need
+    e = int(at_fmax)
+    assert l * (2 * n_f - e - n - 1) >= n * m > l * (2 * (n_f - 1) - e - n - 1)

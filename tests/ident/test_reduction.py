@@ -132,3 +132,12 @@ def test_reduction_input_errors(full):
         guyan(M, C, K[:-1], fe.K_s, fe.K_D, retained=[1])
     with pytest.raises(ValueError, match="n_modes applies to reduction='serep' only"):
         build_model(fe.description, n_modes=3)
+
+
+def test_normal_modes_of_a_mass_matrix_not_definite_is_a_numerical_error():
+    from ident.foundation.errors import NumericalError
+
+    M = np.array([[1.0, 1.0], [1.0, 1.0]])  # eigenvalues 0 and 2
+    with pytest.raises(NumericalError, match=r"the mass matrix M is not positive definite to "
+                       r"working precision \(.*\); its eigenvalues span \S+ \.\. 2:"):
+        normal_modes(M, np.eye(2))
