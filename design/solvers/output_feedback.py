@@ -387,6 +387,11 @@ class _Problem:
 # ------------------------------------------------------------------------------------------------
 # Validation
 # ------------------------------------------------------------------------------------------------
+# Weights beyond this overflow in the products of J's gradient and Hessian (Q = 1e300 I made
+# the eigensolver fail on NaN); the gain depends only on the ratios of Q, R and the penalty.
+_LARGEST_WEIGHT = 1e150
+
+
 def _validate(sys: StateSpace, Q: Any, R: Any, X0: Any, penalty: Any, structure: Any, G0: Any
               ) -> tuple[Any, ...]:
     """The weights, penalty and structure checked against the plant ``sys``; ``G0`` or None."""
@@ -405,6 +410,13 @@ def _validate(sys: StateSpace, Q: Any, R: Any, X0: Any, penalty: Any, structure:
         W = as_float_array(penalty, "penalty", shape=(m, r))
         if np.any(W < 0):
             raise InputError("penalty weights must be non-negative")
+    for name, weight in (("Q", Q), ("R", R), ("X0", X0), ("penalty", W)):
+        largest = float(np.max(np.abs(weight))) if weight.size else 0.0
+        if largest > _LARGEST_WEIGHT:
+            raise InputError(
+                f"{name} has entries up to {largest:.3g}: beyond {_LARGEST_WEIGHT:g} the cost's "
+                "products overflow double precision; scale Q, R and the penalty together (the "
+                "optimal gain depends only on their ratios) and X0 alone (it scales J)")
     if structure is None:
         free = np.ones((m, r), dtype=bool)
     else:
@@ -534,7 +546,8 @@ def optimal_output_feedback(
     Raises
     ------
     ValueError
-        Bad shapes, NaN/inf, ``Q`` not symmetric PSD, ``R`` or ``X0`` not PD, ``C`` without full
+        Bad shapes, NaN/inf, ``Q`` not symmetric PSD, ``R`` or ``X0`` not PD, weights with
+        entries above 1e150 (scale them: the gain depends on their ratios), ``C`` without full
         row rank, an unknown method, or a ``G0`` that does not stabilize.
     NoStabilizingGainError
         ``A`` is unstable and no stabilizing gain of the structure was found.

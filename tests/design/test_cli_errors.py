@@ -163,3 +163,16 @@ def test_a_band_too_narrow_from_the_shell(shipped_frf, tmp_path):
     assert proc.returncode == EXIT_INPUT
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert "holds 11 frequency lines" in proc.stderr
+
+
+def test_weights_beyond_double_precision_are_bad_input(data_dir, tmp_path, capsys):
+    """Q = 1e300 I in a design file overflowed the solver into NaN and an eigensolver's
+    LinAlgError (then an internal error); now one line naming Q and what to do."""
+    design = tmp_path / "huge.toml"
+    design.write_text('version = 1\n[[cases]]\nname = "huge"\nQ = 1e300\n')
+    out = tmp_path / "out"
+    assert main(["design", str(data_dir / "recording" / "truth_model.npz"), "--design",
+                 str(design), "--out", str(out)]) == EXIT_INPUT
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("piezo: error: Q has entries up to 1e+300")
+    assert not out.exists()

@@ -375,6 +375,11 @@ GOOD = {"A": EX.A, "B": EX.B, "C": EX.C, "Q": EX.Q["a"], "R": R, "X0": X0}
         ({"R": np.diag([1.0, 0.0])}, "R must be positive definite"),
         ({"X0": np.diag([1.0] * 9 + [-1.0])}, "X0 must be positive definite"),
         ({"C": np.vstack([EX.C[0], EX.C[0]])}, "C must have full row rank 2"),
+        # 1e300 I overflowed into NaN and an eigensolver's LinAlgError; the gain only depends
+        # on the ratios, so the message says to scale
+        ({"Q": 1e300 * np.eye(10)}, r"Q has entries up to 1e\+300: beyond 1e\+150 the cost's "
+         r"products overflow double precision; scale Q, R and the penalty together"),
+        ({"X0": 1e200 * np.eye(10)}, r"X0 has entries up to 1e\+200"),
     ],
 )
 def test_bad_input_names_the_argument(change, match):
