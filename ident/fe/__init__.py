@@ -25,6 +25,7 @@ from ident.foundation.lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "BeamFE": "ident.fe.beam",
+    "PATCH_COLUMNS": "ident.fe.beam",
     "PatchPlacement": "ident.fe.beam",
     "REDUCTIONS": "ident.fe.beam",
     "beam_element_mass": "ident.fe.beam",
@@ -33,6 +34,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "build_model": "ident.fe.beam",
     "frequency_table": "ident.fe.beam",
     "hermite_shape": "ident.fe.beam",
+    "patch_rows": "ident.fe.beam",
     "patch_table": "ident.fe.beam",
     "calibrate_modes": "ident.fe.calibration",
     "ConditionedSystem": "ident.fe.conditioning",

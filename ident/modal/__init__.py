@@ -49,7 +49,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plot_coherence": "ident.modal.plots",
     "plot_frf": "ident.modal.plots",
     "plot_stabilization": "ident.modal.plots",
-    "save_figure": "ident.modal.plots",
     "ModalScaling": "ident.modal.scaling",
     "scale_to_residues": "ident.modal.scaling",
 })
