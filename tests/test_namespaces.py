@@ -11,8 +11,8 @@ import pkgutil
 
 import pytest
 
-STAGES = ["ident.fe", "ident.modal", "ident.update", "design.analysis", "design.compensators",
-          "design.solvers", "design.studies"]
+STAGES = ["ident.foundation", "ident.fe", "ident.modal", "ident.update", "design.analysis",
+          "design.compensators", "design.solvers", "design.studies"]
 
 
 @pytest.mark.parametrize("name", STAGES)

@@ -2,4 +2,74 @@
 provenance, lazy namespaces, the state-space type, the path of the shipped data files, the
 TOML reader of the project's input files (config), figures (figures) and plain-text tables
 (text). It imports nothing of the project.
+
+Modules
+-------
+atomic
+    Atomic file output: a temporary file beside the target, renamed over it at the end.
+config
+    Reading the project's TOML files: typed key access whose errors name the file and key path.
+errors
+    The project's exception hierarchy.
+figures
+    Figures: a new axes (or the one given) and a figure as PNG, written atomically.
+lazy
+    Lazy package namespaces (PEP 562).
+provenance
+    Provenance of outputs: the project version and the SHA-256 of every input file.
+resources
+    The project's shipped data files, found the same way from a checkout and from a wheel.
+statespace
+    The project's one state-space type (Eqs. 39, 47-52).
+text
+    Plain-text tables for the command line, without pandas.
+units
+    The units vocabulary of channel maps: the units understood, their physical quantities and
+    the.
+validation
+    Validation at the public boundary: one helper per kind of check.
 """
+
+from ident.foundation.lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "atomic_output": "ident.foundation.atomic",
+    "atomic_write_bytes": "ident.foundation.atomic",
+    "atomic_write_files": "ident.foundation.atomic",
+    "atomic_write_text": "ident.foundation.atomic",
+    "Reader": "ident.foundation.config",
+    "load_toml": "ident.foundation.config",
+    "InputError": "ident.foundation.errors",
+    "NumericalError": "ident.foundation.errors",
+    "PiezoError": "ident.foundation.errors",
+    "axes": "ident.foundation.figures",
+    "figure_png": "ident.foundation.figures",
+    "new_figure": "ident.foundation.figures",
+    "lazy_exports": "ident.foundation.lazy",
+    "file_sha256": "ident.foundation.provenance",
+    "package_version": "ident.foundation.provenance",
+    "provenance_record": "ident.foundation.provenance",
+    "data_path": "ident.foundation.resources",
+    "StateSpace": "ident.foundation.statespace",
+    "accepts_system": "ident.foundation.statespace",
+    "as_state_space": "ident.foundation.statespace",
+    "check_sample_time": "ident.foundation.statespace",
+    "from_model": "ident.foundation.statespace",
+    "from_second_order": "ident.foundation.statespace",
+    "is_system": "ident.foundation.statespace",
+    "state_space": "ident.foundation.statespace",
+    "text_table": "ident.foundation.text",
+    "QUANTITIES": "ident.foundation.units",
+    "UNITS": "ident.foundation.units",
+    "UnitError": "ident.foundation.units",
+    "normalize_unit": "ident.foundation.units",
+    "unit_quantity": "ident.foundation.units",
+    "ShapeError": "ident.foundation.validation",
+    "as_float_array": "ident.foundation.validation",
+    "as_square_matrix": "ident.foundation.validation",
+    "check_choice": "ident.foundation.validation",
+    "check_labels": "ident.foundation.validation",
+    "check_positive_definite": "ident.foundation.validation",
+    "check_positive_semidefinite": "ident.foundation.validation",
+    "check_symmetric": "ident.foundation.validation",
+})
