@@ -272,9 +272,10 @@ def _spillover(args: argparse.Namespace) -> int:
         raise InputError(f"case {case.name!r} did not converge: {res.message}")
     lam = np.linalg.eigvals(A)
     lam = lam[lam.imag > 0]
+    lam = lam[np.argsort(np.abs(lam))]  # mode 1 first: the full model's modes are in this order
     zeta = -lam.real / np.abs(lam)
     full = full_beam_model(load_description(args.beam), n_elements=args.elements,
-                           damping_ratios=tuple(np.sort(zeta)[: model.n_dof]),
+                           damping_ratios=tuple(zeta[: model.n_dof]),
                            residual_zeta=args.residual_zeta)
     result = spillover(model, full, res.G)
     table = spillover_table(result)

@@ -6,8 +6,11 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
+
+from ident.fe.model import StructuralModel
 
 RATIOS = "0.0178,0.0041,0.0038,0.0022,0.0023"
 
@@ -41,6 +44,14 @@ def test_spillover_on_the_shipped_truth(data_dir, tmp_path):
     assert (table["role"] == "designed").sum() == 5  # the model's 5 modes
     assert (table["role"] == "spillover").sum() == 2 * 20 - 5  # the rest of 20 elements' DOFs
     assert table["stable"].all()
+    # the designed modes' open-loop damping is the model's, mode by mode in frequency order
+    # (it was once sorted by value: mode 1 got 0.0022 and mode 5 0.0178)
+    lam = np.linalg.eigvals(StructuralModel.load(data_dir / "recording" /
+                                                 "truth_model.npz").state_space().A)
+    lam = lam[lam.imag > 0]
+    zeta = (-lam.real / np.abs(lam))[np.argsort(np.abs(lam))]
+    designed = table[table["role"] == "designed"]
+    np.testing.assert_allclose(designed["zeta open [-]"], zeta, rtol=1e-6)
 
 
 @pytest.mark.parametrize(
