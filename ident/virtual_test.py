@@ -76,6 +76,9 @@ class TestSystem:
     inputs: tuple[ChannelInfo, ...]
     outputs: tuple[ChannelInfo, ...]
     source: str = ""
+    # eigenvalues, output mode shapes C psi and modal inputs psi^-1 B (set in __post_init__)
+    _modal: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False,
+                                                               compare=False)
 
     def __post_init__(self) -> None:
         A = as_float_array(self.A, "A", ndim=2)

@@ -206,7 +206,7 @@ def nis_blocks_table(result: InnovationsResult, *, block: int = 200) -> pd.DataF
             continue
         for idx in np.array_split(used, max(1, round(used.size / block))):
             n = idx.size
-            lo, hi = scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], n * r) / n
+            lo, hi = np.asarray(scipy.stats.chi2.ppf([alpha / 2, 1 - alpha / 2], n * r)) / n
             rows.append({"segment": k + 1, "t [s]": float(np.mean(idx)) * result.dt,
                          "samples": n, "NIS mean [-]": float(np.mean(result.nis[idx])),
                          "NIS low [-]": float(lo), "NIS high [-]": float(hi)})

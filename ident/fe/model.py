@@ -107,11 +107,13 @@ class StructuralModel:
     K: np.ndarray
     K_s: np.ndarray
     K_D: np.ndarray
-    recovery: np.ndarray | None = None
-    dof_labels: tuple[str, ...] | None = None
-    recovery_labels: tuple[str, ...] | None = None
-    sensor_labels: tuple[str, ...] | None = None
-    actuator_labels: tuple[str, ...] | None = None
+    # The constructor takes None for these (identity recovery, default labels); the stored
+    # attributes are always filled in by __post_init__, so they are typed as stored.
+    recovery: np.ndarray = None  # type: ignore[assignment]
+    dof_labels: tuple[str, ...] = None  # type: ignore[assignment]
+    recovery_labels: tuple[str, ...] = None  # type: ignore[assignment]
+    sensor_labels: tuple[str, ...] = None  # type: ignore[assignment]
+    actuator_labels: tuple[str, ...] = None  # type: ignore[assignment]
     units: Mapping[str, str] = field(default_factory=dict)
     provenance: Mapping[str, Any] = field(default_factory=dict)
 
