@@ -148,9 +148,28 @@ def _add_run_command(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+# what the folder commands write into --out (an input there with such a suffix is refused)
+_FOLDER_FILES = (".csv", ".md", ".png", ".json")
+
+
+def _check_folder(args: argparse.Namespace, suffixes: Sequence[str] = _FOLDER_FILES,
+                  **inputs: Any) -> None:
+    """Refuse, before any work, an ``--out`` folder that is an input or could overwrite one.
+
+    Each keyword is the attribute of an input option on ``args`` and its value how the message
+    names it (``model="the model file MODEL"``); ``suffixes`` are those of the files written.
+    """
+    from ident.foundation.outputs import check_outputs
+
+    check_outputs(inputs={label: getattr(args, attr) for attr, label in inputs.items()},
+                  folders={"--out": (args.out, suffixes)})
+
+
 def _run(args: argparse.Namespace) -> int:
     from design.studies.workflow import run_workflow, write_workflow
 
+    _check_folder(args, (*_FOLDER_FILES, ".npz"), recording="the input recording RECORDING",
+                  beam="the beam description --beam", design="the design file --design")
     result = run_workflow(args.recording, args.beam, design=args.design, bands=args.band,
                           fmin=args.fmin, fmax=args.fmax)
     written = write_workflow(result, args.out)
@@ -209,6 +228,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from design.studies.sweep import PlacementSweep, run_sweep
     from ident.fe.description import load_description
 
+    _check_folder(args, (".json", ".csv", ".png"), beam="the beam description BEAM")
     grid = {key: np.linspace(a, b, n).tolist() for key, (a, b, n) in args.vary}
     sweep = PlacementSweep.from_description(
         load_description(args.beam), grid, damping_ratios=args.damping_ratios,
@@ -257,6 +277,8 @@ def _spillover(args: argparse.Namespace) -> int:
     from ident.foundation.figures import axes, figure_png
     from ident.foundation.provenance import file_sha256, package_version
 
+    _check_folder(args, model="the model file MODEL", beam="the beam description --beam",
+                  design="the design file --design")
     model = StructuralModel.load(args.model)
     design = load_design_file(args.design if args.design is not None else default_design_file())
     cases = {c.name: c for c in design.cases}
@@ -484,6 +506,7 @@ def _validate(args: argparse.Namespace) -> int:
     from ident.foundation.figures import axes, figure_png, new_figure
     from ident.foundation.provenance import provenance_record
 
+    _check_folder(args, model="the model file MODEL", recording="the input recording RECORDING")
     model = StructuralModel.load(args.model)
     group, sensors, references, measured, units = _validate_channels(model, args.recording,
                                                                      args)
@@ -588,6 +611,7 @@ def _design(args: argparse.Namespace) -> int:
     from design.studies.study import design_study, write_study
     from ident.fe.model import StructuralModel
 
+    _check_folder(args, model="the model file MODEL", design="the design file --design")
     model = StructuralModel.load(args.model)
     design = load_design_file(args.design if args.design is not None else default_design_file())
     study = design_study(model, design)
@@ -609,6 +633,7 @@ def _print_tables(tables: dict[str, pd.DataFrame]) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    from design.studies.paper import default_data_dir
     from design.studies.reproduce import (
         DEFAULT_NU,
         default_beam_description,
@@ -616,7 +641,15 @@ def _reproduce(args: argparse.Namespace) -> int:
         write_reproduction,
     )
     from ident.fe.model import StructuralModel
+    from ident.foundation.outputs import check_outputs
 
+    data = args.data if args.data is not None else default_data_dir()
+    check_outputs(inputs={"a paper data file of --data": sorted(
+                              p for p in data.iterdir() if p.is_file()) if data.is_dir() else [],
+                          "the beam description --beam": args.beam,
+                          "the beam model --beam-model": args.beam_model,
+                          "the paper data folder --data": data},
+                  folders={"--out": (args.out, _FOLDER_FILES)})
     if args.beam_model is not None:
         beam = StructuralModel.load(args.beam_model)
     else:

@@ -68,10 +68,13 @@ def _cmd_beam(args: argparse.Namespace) -> int:
     from ident.fe.beam import PATCH_COLUMNS, build_fe, build_model, patch_rows
     from ident.fe.description import load_description
     from ident.fe.reduction import normal_modes
+    from ident.foundation.outputs import check_outputs, staged_outputs
     from ident.foundation.text import text_table
 
     if args.frequencies < 1:
         raise InputError(f"--frequencies must be at least 1, got {args.frequencies}")
+    check_outputs(inputs={"the beam description BEAM.toml": args.description},
+                  outputs={"-o": args.output})
     description = load_description(args.description)
     fe = build_fe(description)
     model = build_model(description, reduction=args.reduction)
@@ -96,7 +99,8 @@ def _cmd_beam(args: argparse.Namespace) -> int:
         freqs,
     ]
     if args.output:
-        model.save(args.output)  # atomic: a temporary file renamed over the target
+        with staged_outputs() as staged:  # a temporary file renamed over the target
+            model.save(staged.path(args.output))
         lines.append(f"wrote {args.output}")
     print("\n".join(lines))
     return 0
@@ -166,7 +170,9 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "frf", help="H1/H2 FRFs and coherence of a recording's time data",
         description="Welch-averaged FRFs from the references to the responses of a time group, "
-        "stored as topic /frf/NAME in the recording (rewritten atomically).",
+        "stored as topic /frf/NAME in a new recording (--into) or, if asked (--in-place), in "
+        "the recording itself (rewritten atomically). Without either the recording is only "
+        "read.",
     )
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("--group", help="time group (default: the only one)")
@@ -183,16 +189,16 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--exponential-end", type=float, default=0.01,
                    help="value of the exponential window at the segment end (%(default)s)")
     p.add_argument("--name", default="H1", help="FRF set name (default: %(default)s)")
-    p.add_argument("--into", metavar="OUT.mcap", help="write the recording with the FRFs here "
-                   "instead of updating REC.mcap")
+    _add_store_arguments(p, "FRFs")
     p.add_argument("--plot", metavar="FRF.png", help="figure of the first FRF and its coherence")
     p.set_defaults(func=_cmd_frf)
 
     p = subparsers.add_parser(
         "modes", help="modal parameters (LSCF/PolyMAX + LSFD or ERA) of a recording's FRFs",
         description="Stabilization sweep, automatic selection of stable physical poles, mode "
-        "shapes; one row per mode in MODES.csv (f [Hz], omega [rad/s], zeta [-], ...), stored "
-        "as topic /modes/NAME in the recording.",
+        "shapes; one row per mode in MODES.csv (f [Hz], omega [rad/s], zeta [-], ...), and, "
+        "if asked, stored as topic /modes/NAME in a new recording (--into) or in the recording "
+        "itself (--in-place). Without either the recording is only read.",
     )
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("-o", "--output", required=True, metavar="MODES.csv")
@@ -203,8 +209,9 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-order", type=int, default=60, help="highest model order (%(default)s)")
     p.add_argument("--no-refine", action="store_true", help="LSCF poles without refinement")
     p.add_argument("--name", help="mode set name (default: the method)")
-    p.add_argument("--into", metavar="OUT.mcap", help="write the recording with the modes here")
-    p.add_argument("--no-save", action="store_true", help="do not store the modes in a recording")
+    store = _add_store_arguments(p, "modes")
+    store.add_argument("--no-save", action="store_true",
+                       help="do not store the modes in a recording (the default)")
     p.add_argument("--plot", metavar="STAB.png", help="stabilization diagram figure")
     p.set_defaults(func=_cmd_modes)
 
@@ -227,6 +234,21 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_repair)
 
 
+def _add_store_arguments(p: argparse.ArgumentParser, what: str):
+    """``--into NEW.mcap`` and ``--in-place`` (exclusive) of ``piezo frf`` and ``piezo modes``."""
+    store = p.add_mutually_exclusive_group()
+    store.add_argument("--into", metavar="NEW.mcap",
+                       help=f"write a copy of the recording with the {what} added here")
+    store.add_argument("--in-place", action="store_true",
+                       help=f"add the {what} to REC.mcap itself (rewritten atomically)")
+    return store
+
+
+def _store_target(args: argparse.Namespace) -> str | None:
+    """Where ``piezo frf``/``modes`` store their result: --into, the recording, or nowhere."""
+    return args.into or (args.recording if args.in_place else None)
+
+
 def _progress(total: int | None, desc: str):
     """A tqdm bar on stderr (silent when stderr is not a terminal)."""
     from tqdm import tqdm
@@ -236,9 +258,12 @@ def _progress(total: int | None, desc: str):
 
 
 def _cmd_ingest(args: argparse.Namespace) -> int:
+    from ident.foundation.outputs import check_outputs
     from ident.recording.ingest import detect_format, ingest
     from ident.recording.uff import read_uff
 
+    check_outputs(inputs={"an input FILE": args.inputs, "the channel map --channel-map":
+                          args.channel_map}, outputs={"-o": args.output})
     total = 0
     for path in args.inputs:
         if detect_format(path) == "uff":
@@ -293,9 +318,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ident.fe.model import StructuralModel
+    from ident.foundation.outputs import check_outputs, staged_outputs
     from ident.recording.uff import export_uff
     from ident.virtual_test import TestSystem, simulate_test
 
+    check_outputs(inputs={"the model file --model": args.model, "a matrix file --abc": args.abc},
+                  outputs={"-o": args.output, "--uff": args.uff})
     if args.model:
         model = StructuralModel.load(args.model)
         system = TestSystem.from_model(model, force_at=args.force_at, source=Path(args.model).name)
@@ -308,89 +336,118 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 raise InputError(f"{path}: not a readable matrix ({exc})") from exc
         system = TestSystem.from_state_space(*mats, rate_outputs=args.rate_outputs,
                                              source=", ".join(Path(p).name for p in args.abc))
-    test = simulate_test(system, excitation=args.excitation, fs=args.fs,
-                         frame_length=args.frame_length, n_averages=args.averages,
-                         snr_db=args.snr_db, adc_bits=args.adc_bits, seed=args.seed)
-    test.write(args.output, dtype=args.dtype)
+    with staged_outputs() as staged:  # both files or neither
+        rec_path = staged.path(args.output)
+        uff_path = staged.path(args.uff) if args.uff else None
+        test = simulate_test(system, excitation=args.excitation, fs=args.fs,
+                             frame_length=args.frame_length, n_averages=args.averages,
+                             snr_db=args.snr_db, adc_bits=args.adc_bits, seed=args.seed)
+        test.write(rec_path, dtype=args.dtype)
+        if uff_path is not None:
+            export_uff(rec_path, uff_path, binary=True)
     print(f"wrote {args.output}: {test.data.shape[0]} samples x {test.data.shape[1]} channels "
           f"at {test.fs:g} Hz ({args.excitation}, {args.averages} averages)")
     if args.uff:
-        export_uff(args.output, args.uff, binary=True)
         print(f"wrote {args.uff}")
     return 0
 
 
 def _cmd_frf(args: argparse.Namespace) -> int:
+    from ident.foundation.outputs import check_outputs, staged_outputs
     from ident.modal.frf import frf_from_recording
     from ident.recording.reader import Recording
     from ident.recording.repair import add_to_recording
 
-    with Recording(args.recording) as rec:
-        frf = frf_from_recording(
-            rec, group=args.group, references=args.references, responses=args.responses,
-            window=args.window, nperseg=args.nperseg, overlap=args.overlap,
-            estimator=args.estimator, exponential_end=args.exponential_end, progress=True,
-        )
-    window = frf.window
-    out = add_to_recording(args.recording, frfs={args.name: frf}, output=args.into)
-    print(f"FRF set {args.name!r}: {frf.n_outputs} responses x {frf.n_inputs} references, "
-          f"{frf.f.size} lines to {frf.f[-1]:g} Hz, {frf.n_averages} averages ({window}); "
-          f"stored in {out}")
-    if args.plot:
-        from ident.foundation.figures import figure_png, new_figure
-        from ident.modal.plots import plot_coherence, plot_frf
+    check_outputs(inputs={"the input recording REC.mcap": args.recording},
+                  outputs={"--into": args.into, "--plot": args.plot})
+    target = _store_target(args)
+    with staged_outputs() as staged:  # the recording and the figure, or neither
+        rec_out = staged.path(target) if target is not None else None
+        plot_out = staged.path(args.plot) if args.plot else None
+        with Recording(args.recording) as rec:
+            frf = frf_from_recording(
+                rec, group=args.group, references=args.references, responses=args.responses,
+                window=args.window, nperseg=args.nperseg, overlap=args.overlap,
+                estimator=args.estimator, exponential_end=args.exponential_end, progress=True,
+            )
+        if rec_out is not None:
+            add_to_recording(args.recording, frfs={args.name: frf}, output=rec_out)
+        if plot_out is not None:
+            from ident.foundation.figures import figure_png, new_figure
+            from ident.modal.plots import plot_coherence, plot_frf
 
-        fig = new_figure((7.0, 6.0))
-        ax1, ax2 = fig.subplots(2, 1, sharex=True)
-        plot_frf(frf, ax=ax1)
-        plot_coherence(frf, ax=ax2)
-        figure_png(fig, args.plot)
+            fig = new_figure((7.0, 6.0))
+            ax1, ax2 = fig.subplots(2, 1, sharex=True)
+            plot_frf(frf, ax=ax1)
+            plot_coherence(frf, ax=ax2)
+            figure_png(fig, plot_out)
+    stored = (f"stored in {target}" if target is not None
+              else "not stored (--into NEW.mcap or --in-place stores it)")
+    print(f"FRF set {args.name!r}: {frf.n_outputs} responses x {frf.n_inputs} references, "
+          f"{frf.f.size} lines to {frf.f[-1]:g} Hz, {frf.n_averages} averages ({frf.window}); "
+          f"{stored}")
+    if args.plot:
+        print(f"wrote {args.plot}")
     return 0
 
 
 def _cmd_modes(args: argparse.Namespace) -> int:
+    from ident.foundation.outputs import check_outputs, staged_outputs
     from ident.modal.extraction import era, lscf
     from ident.recording.reader import Recording
     from ident.recording.repair import add_to_recording
 
-    with Recording(args.recording) as rec:
-        frf = rec.read_frf(args.frf)
-    if args.method == "lscf":
-        res = lscf(frf, fmin=args.fmin, fmax=args.fmax, max_order=args.max_order,
-                   refine=not args.no_refine)
-    else:
-        res = era(frf, fmin=args.fmin, fmax=args.fmax, max_order=args.max_order, start=1)
-    if res.n_modes == 0:
-        raise InputError(
-            f"no stable physical poles found between {res.options['fmin']:g} and "
-            f"{res.options['fmax']:g} Hz up to order {args.max_order}; raise --max-order or "
-            "change the band"
-        )
-    res.to_csv(args.output)
+    check_outputs(inputs={"the input recording REC.mcap": args.recording},
+                  outputs={"-o": args.output, "--into": args.into, "--plot": args.plot})
+    target = _store_target(args)
+    name = args.name or args.method
+    with staged_outputs() as staged:  # the table, the recording and the figure, or none
+        csv_out = staged.path(args.output)
+        rec_out = staged.path(target) if target is not None else None
+        plot_out = staged.path(args.plot) if args.plot else None
+        with Recording(args.recording) as rec:
+            frf = rec.read_frf(args.frf)
+        if args.method == "lscf":
+            res = lscf(frf, fmin=args.fmin, fmax=args.fmax, max_order=args.max_order,
+                       refine=not args.no_refine)
+        else:
+            res = era(frf, fmin=args.fmin, fmax=args.fmax, max_order=args.max_order, start=1)
+        if res.n_modes == 0:
+            raise InputError(
+                f"no stable physical poles found between {res.options['fmin']:g} and "
+                f"{res.options['fmax']:g} Hz up to order {args.max_order}; raise --max-order or "
+                "change the band"
+            )
+        res.to_csv(csv_out)
+        if rec_out is not None:
+            add_to_recording(args.recording, modes={name: res}, output=rec_out)
+        if plot_out is not None:
+            from ident.foundation.figures import figure_png, new_figure
+            from ident.modal.plots import plot_stabilization
+
+            if res.stabilization is None:  # lscf and era always keep their sweep
+                raise TypeError(f"{args.method} returned no stabilization diagram")
+            fig = new_figure((8.0, 5.0))
+            plot_stabilization(res.stabilization, frf=frf, modes=res, ax=fig.add_subplot())
+            figure_png(fig, plot_out)
     table = res.to_dataframe(shapes=False)[["mode", "f [Hz]", "omega [rad/s]", "zeta [-]",
                                             "mpc [-]"]]
     print(table.to_string(index=False, float_format=lambda v: f"{v:.6g}"))
     print(f"wrote {args.output}")
-    if not args.no_save:
-        out = add_to_recording(args.recording, modes={args.name or args.method: res},
-                               output=args.into)
-        print(f"stored as /modes/{args.name or args.method} in {out}")
+    if target is not None:
+        print(f"stored as /modes/{name} in {target}")
     if args.plot:
-        from ident.foundation.figures import figure_png, new_figure
-        from ident.modal.plots import plot_stabilization
-
-        if res.stabilization is None:  # lscf and era always keep their sweep
-            raise TypeError(f"{args.method} returned no stabilization diagram")
-        fig = new_figure((8.0, 5.0))
-        plot_stabilization(res.stabilization, frf=frf, modes=res, ax=fig.add_subplot())
-        figure_png(fig, args.plot)
+        print(f"wrote {args.plot}")
     return 0
 
 
 def _cmd_export_uff(args: argparse.Namespace) -> int:
+    from ident.foundation.outputs import check_outputs
     from ident.recording.reader import Recording
     from ident.recording.uff import export_uff
 
+    check_outputs(inputs={"the input recording REC.mcap": args.recording},
+                  outputs={"-o": args.output})
     with Recording(args.recording) as rec:
         groups = [] if args.only == "frf" else (args.group or list(rec.groups))
         frfs = [] if args.only == "time" else (args.frf or list(rec.frf_names))
@@ -403,8 +460,11 @@ def _cmd_export_uff(args: argparse.Namespace) -> int:
 
 
 def _cmd_repair(args: argparse.Namespace) -> int:
+    from ident.foundation.outputs import check_outputs
     from ident.recording.repair import repair_recording
 
+    check_outputs(inputs={"the damaged recording REC.mcap": args.recording},
+                  outputs={"-o": args.output})
     report = repair_recording(args.recording, args.output)
     state = "complete (nothing was cut off)" if report.complete else (
         f"cut off: {report.lost_bytes} bytes after the last complete record dropped")
@@ -450,15 +510,21 @@ def _add_identification_commands(subparsers: argparse._SubParsersAction) -> None
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     from ident.foundation.atomic import atomic_write_bytes, atomic_write_text
+    from ident.foundation.outputs import check_outputs, staged_outputs
     from ident.update.identification import identification_report, identify
 
-    result = identify(args.recording, args.beam, bands=args.band, fmin=args.fmin,
-                      fmax=args.fmax)
-    report = identification_report(result)
-    data = result.model.to_bytes()
     report_path = args.report or args.output.with_suffix(".md")
-    atomic_write_bytes(args.output, data)
-    atomic_write_text(report_path, report)
+    check_outputs(inputs={"the input recording RECORDING": args.recording,
+                          "the beam description --beam": args.beam},
+                  outputs={"-o": args.output,
+                           "--report" if args.report else "the report (-o with .md)":
+                           report_path})
+    with staged_outputs() as staged:  # the model and its report, or neither
+        model_out, report_out = staged.path(args.output), staged.path(report_path)
+        result = identify(args.recording, args.beam, bands=args.band, fmin=args.fmin,
+                          fmax=args.fmax)
+        atomic_write_bytes(model_out, result.model.to_bytes())
+        atomic_write_text(report_out, identification_report(result))
     print(result.tables.modes[["f measured [Hz]", "f identified [Hz]", "zeta measured [-]",
                                "zeta identified [-]", "MAC identified [-]"]].to_string())
     print(f"wrote {args.output} and {report_path}")

@@ -15,6 +15,8 @@ figures
     Figures: a new axes (or the one given) and a figure as PNG, written atomically.
 lazy
     Lazy package namespaces (PEP 562).
+outputs
+    A command's outputs: never one of its inputs, and all of them or none.
 provenance
     Provenance of outputs: the project version and the SHA-256 of every input file.
 resources
@@ -46,6 +48,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "figure_png": "ident.foundation.figures",
     "new_figure": "ident.foundation.figures",
     "lazy_exports": "ident.foundation.lazy",
+    "StagedOutputs": "ident.foundation.outputs",
+    "check_outputs": "ident.foundation.outputs",
+    "same_file": "ident.foundation.outputs",
+    "staged_outputs": "ident.foundation.outputs",
     "file_sha256": "ident.foundation.provenance",
     "package_version": "ident.foundation.provenance",
     "provenance_record": "ident.foundation.provenance",
