@@ -25,9 +25,9 @@ def workflow(tmp_path_factory, tables):
     rec = d / "rec.mcap"
     assert main(["simulate-test", "--abc", *tables, "--rate-outputs", "-o", str(rec),
                  "--snr-db", "40", "--seed", "3", "--uff", str(d / "sim.uff")]) == 0
-    assert main(["frf", str(rec), "--plot", str(d / "frf.png")]) == 0
+    assert main(["frf", str(rec), "--in-place", "--plot", str(d / "frf.png")]) == 0
     assert main(["modes", str(rec), "--fmin", "20", "--fmax", "4000", "-o", str(d / "modes.csv"),
-                 "--plot", str(d / "stab.png")]) == 0
+                 "--in-place", "--plot", str(d / "stab.png")]) == 0
     return d, rec
 
 
@@ -119,7 +119,7 @@ def test_modes_without_stable_poles_is_an_error(tmp_path, tables, capsys):
     rec = tmp_path / "r.mcap"
     assert main(["simulate-test", "--abc", *tables, "-o", str(rec), "--averages", "2",
                  "--frame-length", "1"]) == 0
-    assert main(["frf", str(rec)]) == 0
+    assert main(["frf", str(rec), "--in-place"]) == 0
     capsys.readouterr()
     assert main(["modes", str(rec), "--fmin", "4100", "--fmax", "5000", "-o",
                  str(tmp_path / "m.csv")]) == 2
