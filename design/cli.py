@@ -273,8 +273,8 @@ def _spillover(args: argparse.Namespace) -> int:
     from design.studies.sweep_plots import plot_spillover
     from ident.fe.description import load_description
     from ident.fe.model import StructuralModel
-    from ident.foundation.atomic import atomic_write_files
     from ident.foundation.figures import axes, figure_png
+    from ident.foundation.outputs import write_files
     from ident.foundation.provenance import file_sha256, package_version
 
     _check_folder(args, model="the model file MODEL", beam="the beam description --beam",
@@ -310,7 +310,7 @@ def _spillover(args: argparse.Namespace) -> int:
               "elements": args.elements, "residual_zeta": args.residual_zeta,
               "stable": result.stable, "gain_margin": list(result.gain_margin),
               "G [V/V]": res.G.tolist()}
-    written = atomic_write_files(args.out, {
+    written = write_files(args.out, {
         "spillover.csv": csv_text.encode(), "spillover.md": md_text.encode(),
         "spillover.png": figure_png(ax),
         "spillover.json": (json.dumps(record, indent=2, sort_keys=True) + "\n").encode(),
@@ -502,8 +502,8 @@ def _validate(args: argparse.Namespace) -> int:
     )
     from design.analysis.tables import innovations_table, nis_blocks_table, render_table
     from ident.fe.model import StructuralModel
-    from ident.foundation.atomic import atomic_write_files
     from ident.foundation.figures import axes, figure_png, new_figure
+    from ident.foundation.outputs import write_files
     from ident.foundation.provenance import provenance_record
 
     _check_folder(args, model="the model file MODEL", recording="the input recording RECORDING")
@@ -577,7 +577,7 @@ def _validate(args: argparse.Namespace) -> int:
     })
     record["files"] = [*files, "validation.json"]
     files["validation.json"] = (json.dumps(record, indent=2, sort_keys=True) + "\n").encode()
-    written = atomic_write_files(args.out, files, stale=_VIRTUAL_SENSING_FILES)
+    written = write_files(args.out, files, stale=_VIRTUAL_SENSING_FILES)
     _print_tables(tables)
     print()
     print(_verdict(result))

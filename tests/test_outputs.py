@@ -253,3 +253,33 @@ def test_staged_outputs_commit_together_or_not_at_all(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
     with pytest.raises(InputError, match="it is a folder"), staged_outputs() as staged:
         staged.path(tmp_path)
+
+
+def test_write_files_writes_a_folder_all_or_nothing(tmp_path):
+    from ident.foundation.outputs import write_files
+
+    out = tmp_path / "out"
+    write_files(out, {"a.csv": b"1", "t.md": b"old", "run.json": b"{}"})
+    (out / "design.json").mkdir()  # the last file cannot be written: nothing is
+    with pytest.raises(InputError, match="it is a folder"):
+        write_files(out, {"a.csv": b"2", "design.json": b"{}"}, stale=("t.md",))
+    assert (out / "a.csv").read_bytes() == b"1" and (out / "t.md").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv", "design.json", "run.json", "t.md"]
+    write_files(out, {"a.csv": b"2", "run.json": b"{}"}, stale=("t.md", "x.md"))
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv", "design.json", "run.json"]
+    new = tmp_path / "new" / "deeper"
+    with pytest.raises(InputError), staged_outputs() as staged:
+        staged.files(new, {"a.csv": b"1"})
+        raise InputError("the command failed")
+    assert not new.exists()
+
+
+def test_design_leaves_its_folder_as_it_was_when_a_file_fails(work, tmp_path, capsys):
+    model = tmp_path / "beam.npz"
+    assert main(["beam", str(work / "B.toml"), "-o", str(model)]) == 0
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "design.json").mkdir()  # written last: every other file would have been written
+    assert main(["design", str(model), "--out", str(out)]) == 2
+    assert "it is a folder" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["design.json"]

@@ -37,9 +37,9 @@ from design.solvers.output_feedback import (
 )
 from design.studies.paper import PaperExample, load_paper_example
 from ident.fe.model import StructuralModel
-from ident.foundation.atomic import atomic_write_files
 from ident.foundation.errors import InputError
 from ident.foundation.figures import figure_png, new_figure
+from ident.foundation.outputs import write_files
 from ident.foundation.provenance import package_version
 from ident.foundation.resources import data_path
 
@@ -230,7 +230,7 @@ def reproduce_paper(
 def write_reproduction(result: ReproduceResult, out: str | os.PathLike[str]) -> list[Path]:
     """Write ``table4..7.csv/.md``, ``fig5..8.png`` and ``provenance.json`` into ``out``.
 
-    Every file is rendered in memory first; only then are they written (each atomically), so an
+    Every file is rendered in memory first; only then are they written, all or none, so an
     error while rendering leaves nothing behind.
     """
     titles = {
@@ -247,4 +247,4 @@ def write_reproduction(result: ReproduceResult, out: str | os.PathLike[str]) -> 
     for name, fig in result.figures.items():
         files[f"{name}.png"] = figure_png(fig)
     files["provenance.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
-    return atomic_write_files(out, files)
+    return write_files(out, files)

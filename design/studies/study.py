@@ -24,9 +24,9 @@ from design.analysis.tables import render_table
 from design.solvers.output_feedback import OutputFeedbackResult, optimal_output_feedback
 from design.studies.cases import DesignFile, ResolvedCase, resolve_case
 from ident.fe.model import StructuralModel
-from ident.foundation.atomic import atomic_write_files
 from ident.foundation.errors import InputError
 from ident.foundation.figures import figure_png, new_figure
+from ident.foundation.outputs import write_files
 from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
@@ -175,7 +175,7 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
 def write_study(study: DesignStudy, out: str | os.PathLike[str]) -> list[Path]:
     """Write ``gains``, ``damping`` (CSV + Markdown), the figures and ``design.json``.
 
-    Everything is rendered in memory first, then each file is written atomically.
+    Everything is rendered in memory first, then the files are written together (all or none).
     """
     files: dict[str, bytes] = {}
     for stem, table, title in (
@@ -188,4 +188,4 @@ def write_study(study: DesignStudy, out: str | os.PathLike[str]) -> list[Path]:
     for name, fig in study_figures(study).items():
         files[f"{name}.png"] = figure_png(fig)
     files["design.json"] = (json.dumps(study.record, indent=2, sort_keys=True) + "\n").encode()
-    return atomic_write_files(out, files)
+    return write_files(out, files)

@@ -20,8 +20,8 @@ from design.analysis.tables import flatten_columns, paper_comparison, render_tab
 from design.studies.cases import DesignFile, default_design_file, load_design_file
 from design.studies.paper import load_paper_example
 from design.studies.study import DesignStudy, design_study, gain_table, study_figures
-from ident.foundation.atomic import atomic_write_files
 from ident.foundation.figures import figure_png
+from ident.foundation.outputs import write_files
 from ident.foundation.provenance import file_sha256, package_version
 from ident.update.identification import Identification, identification_report, identify
 
@@ -159,4 +159,4 @@ def write_workflow(result: WorkflowResult, out: str | os.PathLike[str]) -> list[
         files[f"{name}.png"] = figure_png(fig)
     files["report.md"] = _report(result).encode()
     files["run.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
-    return atomic_write_files(out, files, stale=("table6.csv", "table6.md"))
+    return write_files(out, files, stale=("table6.csv", "table6.md"))

@@ -52,6 +52,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "check_outputs": "ident.foundation.outputs",
     "same_file": "ident.foundation.outputs",
     "staged_outputs": "ident.foundation.outputs",
+    "write_files": "ident.foundation.outputs",
     "file_sha256": "ident.foundation.provenance",
     "package_version": "ident.foundation.provenance",
     "provenance_record": "ident.foundation.provenance",

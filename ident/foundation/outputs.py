@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ident.foundation.errors import InputError
 
-__all__ = ["StagedOutputs", "check_outputs", "same_file", "staged_outputs"]
+__all__ = ["StagedOutputs", "check_outputs", "same_file", "staged_outputs", "write_files"]
 
 PathLike = str | os.PathLike[str]
 
@@ -98,6 +98,8 @@ class StagedOutputs:
 
     def __init__(self) -> None:
         self._staged: list[tuple[Path, Path]] = []
+        self._stale: list[Path] = []
+        self._created: list[Path] = []  # folders made for the outputs, removed on discard
 
     def path(self, target: PathLike) -> Path:
         """A new temporary file beside ``target`` to write instead of it (same suffix).
@@ -117,6 +119,24 @@ class StagedOutputs:
         self._staged.append((Path(tmp), target))
         return Path(tmp)
 
+    def files(self, folder: PathLike, files: Mapping[str, bytes], *,
+              stale: Iterable[str] = ()) -> list[Path]:
+        """Stage already rendered files (name to bytes) for ``folder`` (created if missing).
+
+        ``stale`` names files an earlier run may have left that this one does not produce;
+        they are removed at the commit, so no old output sits beside the new ones.
+        """
+        out = Path(folder)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"cannot write into {out}: it exists and is not a folder")
+        if not out.exists():
+            out.mkdir(parents=True)
+            self._created.append(out)
+        for name, data in files.items():
+            self.path(out / name).write_bytes(data)
+        self._stale += [out / name for name in set(stale) - set(files)]
+        return [out / name for name in files]
+
     @property
     def targets(self) -> tuple[Path, ...]:
         """The final paths, in staging order."""
@@ -126,18 +146,29 @@ class StagedOutputs:
         """Rename every staged file over its target, in staging order."""
         umask = os.umask(0)
         os.umask(umask)
-        for tmp, target in self._staged:
+        for tmp, _ in self._staged:
             # mkstemp makes the file private (0600); outputs get the usual 0666 & ~umask
             os.chmod(tmp, 0o666 & ~umask)
+        for path in self._stale:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+        for tmp, target in self._staged:
             os.replace(tmp, target)
         self._staged.clear()
+        self._stale.clear()
+        self._created.clear()
 
     def discard(self) -> None:
         """Remove every staged file; the targets are untouched."""
         for tmp, _ in self._staged:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
+        for folder in reversed(self._created):
+            with contextlib.suppress(OSError):  # only if still empty
+                folder.rmdir()
         self._staged.clear()
+        self._stale.clear()
+        self._created.clear()
 
 
 @contextlib.contextmanager
@@ -169,3 +200,16 @@ def staged_outputs() -> Iterator[StagedOutputs]:
     except BaseException:
         staged.discard()
         raise
+
+
+def write_files(
+    folder: PathLike, files: Mapping[str, bytes], *, stale: Iterable[str] = ()
+) -> list[Path]:
+    """Write already rendered files (name to bytes) into ``folder`` (created): all or none.
+
+    Like :func:`ident.foundation.atomic.atomic_write_files`, but every file is staged first and
+    they are renamed into place together: a failure while writing any of them leaves the
+    folder as it was (and removes it if this call created it).
+    """
+    with staged_outputs() as staged:
+        return staged.files(folder, files, stale=stale)
