@@ -206,9 +206,10 @@ def _add_sweep_command(subparsers: argparse._SubParsersAction) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from design.studies.sweep import PlacementSweep, run_sweep
+    from design.studies.sweep import PlacementSweep, check_sweep_size, run_sweep
     from ident.fe.description import load_description
 
+    check_sweep_size(math.prod(n for _, (_, _, n) in args.vary), "--vary")  # before linspace
     grid = {key: np.linspace(a, b, n).tolist() for key, (a, b, n) in args.vary}
     sweep = PlacementSweep.from_description(
         load_description(args.beam), grid, damping_ratios=args.damping_ratios,

@@ -73,8 +73,8 @@ def _cmd_beam(args: argparse.Namespace) -> int:
     if args.frequencies < 1:
         raise InputError(f"--frequencies must be at least 1, got {args.frequencies}")
     description = load_description(args.description)
+    model = build_model(description, reduction=args.reduction)  # first: it checks the mesh size
     fe = build_fe(description)
-    model = build_model(description, reduction=args.reduction)
     modes = normal_modes(model.M, model.K, n_modes=min(args.frequencies, model.n_dof))
     # frequency_table and patch_table, printed without importing pandas (fast start)
     freqs = text_table(["mode", "omega [rad/s]", "f [Hz]"],

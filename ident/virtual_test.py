@@ -26,6 +26,7 @@ Aliasing of content above ``fs/2`` is not simulated (the excitation is band-limi
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ import scipy.signal
 
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
+from ident.foundation.limits import check_size
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.modal.extraction import modes_from_state_space
@@ -296,6 +298,22 @@ def _half_sine(f: np.ndarray, duration: float) -> np.ndarray:
     return out
 
 
+def _check_test_size(system: TestSystem, excitation: str, N: int, n_avg: int, fs: float,
+                     frame_length: float) -> None:
+    """Refuse a test whose time data and FRF workspace exceed the memory limit."""
+    n_rec = (n_avg + 1) * N // 2 if excitation == "random" else N * n_avg  # samples recorded
+    n_meas = n_rec if excitation == "random" else N  # samples of one measure() call
+    m, l = len(system.inputs), len(system.outputs)
+    n_modes = system._modal[0].size
+    # data, noise and quantized copies (float64); the spectra of one call (complex128): the
+    # system FRF (l x m), the modal terms and the input and output spectra
+    estimate = (3 * 8.0 * n_rec * (m + l)
+                + 16.0 * (n_meas // 2 + 1) * (l * m + n_modes * (l + m) + 2 * (l + m)))
+    check_size("fs, frame_length, n_averages", estimate,
+               detail=f"{fs:g} Hz x {frame_length:g} s x {n_avg} frames "
+               f"({n_rec:.3g} samples of {m + l} channels)")
+
+
 def simulate_test(
     system: TestSystem | StructuralModel,
     *,
@@ -368,6 +386,12 @@ def simulate_test(
     Returns
     -------
     SimulatedTest
+
+    Raises
+    ------
+    ResourceLimitError
+        The samples (``fs * frame_length * n_averages``) times the channels would exceed the
+        memory limit (:mod:`ident.foundation.limits`).
     """
     check_choice(excitation, "excitation", EXCITATIONS)
     if isinstance(system, StructuralModel):
@@ -375,12 +399,18 @@ def simulate_test(
     if not isinstance(system, TestSystem):
         raise TypeError(f"system must be a TestSystem or StructuralModel, got {type(system)}")
     fs = float(fs)
+    if not (math.isfinite(fs) and fs > 0):
+        raise InputError(f"fs must be a positive number of Hz, got {fs!r}")
+    if not (math.isfinite(frame_length) and frame_length > 0):
+        raise InputError(f"frame_length must be a positive number of seconds, got "
+                         f"{frame_length!r}")
     N = 2 * round(frame_length * fs / 2)
     if N < 16:
         raise InputError(f"frame_length {frame_length} s at fs {fs} Hz gives only {N} samples")
     if int(n_averages) < 1:
         raise InputError(f"n_averages must be >= 1, got {n_averages}")
     n_avg = int(n_averages)
+    _check_test_size(system, excitation, N, n_avg, fs, frame_length)
     lo, hi = band if band is not None else (0.0, 0.4 * fs)
     if not 0 <= lo < hi <= fs / 2:
         raise InputError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2}, got {band}")

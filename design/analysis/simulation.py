@@ -21,6 +21,7 @@ import scipy.linalg
 from design.compensators.compensator import closed_loop
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
+from ident.foundation.limits import check_size
 from ident.foundation.statespace import StateSpace, accepts_system, check_sample_time
 from ident.foundation.validation import as_float_array
 
@@ -154,6 +155,12 @@ def initial_response(
     Returns
     -------
     TimeResponse
+
+    Raises
+    ------
+    ResourceLimitError
+        The history (``duration / dt`` steps of the states and outputs) would exceed the
+        memory limit (:mod:`ident.foundation.limits`).
     """
     A, B, C = ss.A, ss.B, ss.C
     n, m, r = ss.n_states, ss.n_inputs, ss.n_outputs
@@ -166,6 +173,7 @@ def initial_response(
         dt = default_time_step(Ac)
     if not (math.isfinite(dt) and 0 < dt <= duration):
         raise InputError(f"dt must be in (0, duration], got {dt!r}")
+    _check_steps(duration, dt, n + r + m + Z.shape[0])
     steps = round(duration / dt)
     Phi = scipy.linalg.expm(Ac * dt)
     x = np.empty((steps + 1, n))
@@ -190,6 +198,14 @@ def _extra_outputs(
     if len(labels) != Z.shape[0]:
         raise InputError(f"z_labels must have {Z.shape[0]} entries, got {len(labels)}")
     return Z, labels
+
+
+def _check_steps(duration: float, dt: float, width: int) -> None:
+    """Refuse a history whose arrays (t, x, y, u, z: ``width + 1`` float64 per step) exceed the
+    memory limit."""
+    steps = duration / dt + 1
+    check_size("duration", 8.0 * steps * (width + 1),
+               detail=f"{duration:g} s at dt {dt:g} s ({steps:.3g} steps of {width} values)")
 
 
 def _check_duration(duration: float) -> None:
@@ -237,6 +253,12 @@ def compensator_response(
     TimeResponse
         ``x`` the plant states, ``y = C x``, ``u`` the controller output (held values for a
         discrete compensator), ``z = Z x``.
+
+    Raises
+    ------
+    ResourceLimitError
+        The history (``duration / dt`` steps of the states and outputs) would exceed the
+        memory limit (:mod:`ident.foundation.limits`).
     """
     C = sys.C
     n = sys.n_states
@@ -253,6 +275,8 @@ def compensator_response(
         Phi = scipy.linalg.expm(loop.A * step)
     if step > duration:
         raise InputError(f"dt must be in (0, duration], got {step!r}")
+    _check_steps(duration, step, loop.A.shape[0] + n + C.shape[0] + loop.output.shape[0]
+                 + Z.shape[0])
     steps = round(duration / step)
     X = np.empty((steps + 1, loop.A.shape[0]))
     X[0] = np.concatenate([x0, np.zeros(loop.A.shape[0] - n)])

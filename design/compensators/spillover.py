@@ -51,10 +51,11 @@ import scipy.linalg
 
 from design.analysis.mode_matching import ModeMatch
 from design.compensators.compensator import ClosedLoop, Compensator, as_compensator, closed_loop
-from ident.fe.beam import build_fe, build_model
+from ident.fe.beam import build_fe, build_model, model_memory
 from ident.fe.description import BeamDescription, parse_description
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
+from ident.foundation.limits import check_size
 from ident.foundation.statespace import StateSpace
 
 __all__ = [
@@ -94,9 +95,14 @@ def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
     ValueError
         ``n_elements`` is fewer than the intervals between required nodes, or no length gives
         exactly that many (the message names the nearest counts).
+    ResourceLimitError
+        The dense model of ``n_elements`` elements would exceed the memory limit
+        (:mod:`ident.foundation.limits`).
     """
     if isinstance(n_elements, bool) or not isinstance(n_elements, int) or n_elements < 1:
         raise InputError(f"n_elements must be a positive integer, got {n_elements!r}")
+    # the full model built on the mesh is dense (reduction "none"): check before the search
+    check_size("n_elements", model_memory(n_elements), detail=f"{n_elements} elements")
     raw = description.to_dict()
     raw.pop("mesh", None)
     base = build_fe(parse_description(raw, source=description.source))

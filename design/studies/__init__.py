@@ -45,6 +45,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "write_study": "design.studies.study",
     "PATCH_KEYS": "design.studies.sweep",
     "PlacementSweep": "design.studies.sweep",
+    "check_sweep_size": "design.studies.sweep",
     "RobustnessSummary": "design.studies.sweep",
     "RobustnessSweep": "design.studies.sweep",
     "SWEEP_FORMAT": "design.studies.sweep",

@@ -75,6 +75,7 @@ from ident.fe.beam import REDUCTIONS, build_fe, build_model
 from ident.fe.description import BeamDescription, DescriptionError, parse_description
 from ident.foundation.atomic import atomic_write_text
 from ident.foundation.errors import InputError
+from ident.foundation.limits import check_size
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
 
@@ -89,6 +90,7 @@ __all__ = [
     "SweepFolderError",
     "SweepResult",
     "WeightSweep",
+    "check_sweep_size",
     "load_sweep_table",
     "robustness_summary",
     "run_sweep",
@@ -102,6 +104,30 @@ PATCH_KEYS = {"position": "m", "length": "m", "width": "m", "thickness": "m",
 """Patch keys a placement sweep may vary, and their units."""
 
 STATUSES = ("ok", "unstable", "invalid", "failed")
+
+
+# Memory of one point: its parameter dict, its place in the work list and its result row in the
+# table (about 20 columns) kept until the sweep's table is written.
+_BYTES_PER_POINT = 4096
+
+
+def check_sweep_size(n_points: int, name: str) -> None:
+    """Refuse a sweep of more points than the memory limit holds, before listing them.
+
+    Parameters
+    ----------
+    n_points : int
+        Points of the sweep (the product of the grid sizes).
+    name : str
+        What sets the size, for the message (``"grid"``, ``"--vary"``, ``"n_samples"``).
+
+    Raises
+    ------
+    ResourceLimitError
+        ``n_points`` points (4 KiB each) exceed the memory limit
+        (:mod:`ident.foundation.limits`).
+    """
+    check_size(name, float(n_points) * _BYTES_PER_POINT, detail=f"{n_points:.3g} points")
 
 
 class SweepFolderError(InputError):
@@ -139,6 +165,10 @@ class Sweep:
 
     def points(self) -> list[dict[str, float]]:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def n_points(self) -> int:
+        """Number of points, without listing them."""
+        return len(self.points())
 
     def evaluate(self, params: Mapping[str, float]) -> dict[str, Any]:  # pragma: no cover
         raise NotImplementedError
@@ -263,6 +293,7 @@ class PlacementSweep(Sweep):
     def __post_init__(self) -> None:
         if not self.grid:
             raise InputError("grid must vary at least one patch key")
+        check_sweep_size(self.n_points(), "grid")
         names = {p.get("name") for p in self.description.get("patches", [])}
         targets = []
         for name, values in self.grid:
@@ -346,6 +377,10 @@ class PlacementSweep(Sweep):
     def points(self) -> list[dict[str, float]]:
         """Every combination of the grid values."""
         return _grid_points(self.grid)
+
+    def n_points(self) -> int:
+        """Number of points: the product of the grid sizes."""
+        return math.prod(len(values) for _, values in self.grid)
 
     def spec(self) -> dict[str, Any]:
         """Everything that determines the results."""
@@ -459,6 +494,7 @@ class WeightSweep(Sweep):
             if any(v < 0 or (v == 0 and name != "nu") for v in values):
                 raise InputError(f"{name} must be positive (nu: non-negative), got {values}")
             object.__setattr__(self, name, values)
+        check_sweep_size(self.n_points(), "q_scale x r_scale x nu")
         check_choice(self.method, "method", METHODS)
         _structure(self.structure, 1, 1)
         _n_modes(self.n_modes)
@@ -467,6 +503,10 @@ class WeightSweep(Sweep):
         """Every combination of the factors."""
         return _grid_points((("q_scale [-]", self.q_scale), ("r_scale [-]", self.r_scale),
                              ("nu", self.nu)))
+
+    def n_points(self) -> int:
+        """Number of points: the product of the factors' sizes."""
+        return len(self.q_scale) * len(self.r_scale) * len(self.nu)
 
     def spec(self) -> dict[str, Any]:
         """Everything that determines the results."""
@@ -543,6 +583,7 @@ class RobustnessSweep(Sweep):
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, int) or \
                 self.n_samples < 1:
             raise InputError(f"n_samples must be a positive integer, got {self.n_samples!r}")
+        check_sweep_size(self.n_samples, "n_samples")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         k = self._n_plant_modes()
@@ -562,6 +603,10 @@ class RobustnessSweep(Sweep):
     def points(self) -> list[dict[str, float]]:
         """One point per sample."""
         return [{"sample": float(i)} for i in range(self.n_samples)]
+
+    def n_points(self) -> int:
+        """Number of points: the samples."""
+        return self.n_samples
 
     def spec(self) -> dict[str, Any]:
         """Everything that determines the results."""
@@ -846,6 +891,7 @@ def run_sweep(
             max_points, int) or max_points < 0):
         raise InputError(f"max_points must be a non-negative integer, got {max_points!r}")
     folder = Path(folder)
+    check_sweep_size(sweep.n_points(), "sweep")
     points = sweep.points()
     _check_folder(folder, _manifest(sweep, len(points)))
     saved = load_sweep_table(folder)

@@ -29,6 +29,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "PatchPlacement": "ident.fe.beam",
     "REDUCTIONS": "ident.fe.beam",
     "beam_element_mass": "ident.fe.beam",
+    "model_memory": "ident.fe.beam",
     "beam_element_stiffness": "ident.fe.beam",
     "build_fe": "ident.fe.beam",
     "build_model": "ident.fe.beam",

@@ -43,6 +43,7 @@ from ident.fe.piezo import (
 )
 from ident.fe.reduction import NormalModes, ReductionError, guyan, normal_modes, serep
 from ident.foundation.errors import InputError
+from ident.foundation.limits import check_size
 from ident.foundation.provenance import provenance_record
 from ident.foundation.validation import as_float_array, check_choice
 
@@ -60,6 +61,7 @@ __all__ = [
     "build_model",
     "frequency_table",
     "hermite_shape",
+    "model_memory",
     "patch_rows",
     "patch_table",
 ]
@@ -421,8 +423,15 @@ def build_fe(description: BeamDescription) -> BeamFE:
     Returns
     -------
     BeamFE
+
+    Raises
+    ------
+    ResourceLimitError
+        The mesh (``mesh.max_element_length``) has more elements than the memory limit allows
+        (:mod:`ident.foundation.limits`).
     """
     d = description
+    _check_mesh(d, dense=False)
     x = _mesh_nodes(d)
     n_nodes = x.size
     n_el = n_nodes - 1
@@ -542,8 +551,8 @@ def _channel(patch: Patch, role: str) -> str:
     return f"{patch.name}_{role}" if patch.role == "pair" else patch.name
 
 
-def _mesh_nodes(d: BeamDescription) -> np.ndarray:
-    """Nodes at the ends, segment joints and patch edges; intervals split to the maximum size."""
+def _key_nodes(d: BeamDescription) -> list[float]:
+    """The positions that must be nodes: ends, segment joints, patch edges (merged within tol)."""
     length = d.length
     tol = POSITION_RTOL * length
     key = sorted({0.0, length, *(s.end for s in d.segments),
@@ -553,13 +562,62 @@ def _mesh_nodes(d: BeamDescription) -> np.ndarray:
         if xk - merged[-1] > tol:
             merged.append(xk)
     merged[-1] = length
+    return merged
+
+
+def _interval_elements(d: BeamDescription, merged: list[float]) -> list[int]:
+    """Elements of each interval between key nodes: split to at most max_element_length."""
     h_max = d.mesh.max_element_length
-    pieces = []
-    for xa, xb in itertools.pairwise(merged):
-        # the relative slack keeps an interval of exactly k * h_max at k elements
-        n = 1 if h_max is None else max(1, math.ceil((xb - xa) / h_max * (1 - 1e-9)))
-        pieces.append(np.linspace(xa, xb, n + 1)[:-1])
-    return np.append(np.concatenate(pieces), length)
+    # the relative slack keeps an interval of exactly k * h_max at k elements
+    return [1 if h_max is None else max(1, math.ceil((xb - xa) / h_max * (1 - 1e-9)))
+            for xa, xb in itertools.pairwise(merged)]
+
+
+# Bytes per element of a BeamFE (element matrices, DOF maps, sections, piezo rows: about 40
+# float64 arrays of 4x4 or less) and the dense matrices of a model built from it (M, K, C and
+# the reduction's workspace: about 4 full n_dof x n_dof float64 arrays).
+_FE_BYTES_PER_ELEMENT = 2048
+_DENSE_MATRICES = 4
+
+
+def model_memory(n_elements: int, *, dense: bool = True) -> float:
+    """Estimated bytes to build the model of a mesh of ``n_elements`` elements.
+
+    Parameters
+    ----------
+    n_elements : int
+        Elements of the mesh (``2 (n_elements + 1)`` DOFs before the supports).
+    dense : bool, keyword-only
+        Count the dense model matrices (:func:`build_model`), not only the element data
+        (:func:`build_fe`).
+
+    Returns
+    -------
+    float
+        Bytes: the element data, plus about four dense ``n_dof x n_dof`` float64 matrices.
+    """
+    n_dof = 2.0 * (n_elements + 1)
+    return (_DENSE_MATRICES * 8.0 * n_dof**2 if dense else 0.0) + _FE_BYTES_PER_ELEMENT * n_elements
+
+
+def _check_mesh(d: BeamDescription, *, dense: bool) -> None:
+    """Refuse a mesh whose element data (dense: whose model matrices) exceed the memory limit."""
+    n_el = sum(_interval_elements(d, _key_nodes(d)))
+    n_dof = 2 * (n_el + 1)
+    estimate = model_memory(n_el, dense=dense)
+    h_max = d.mesh.max_element_length
+    size = "no limit" if h_max is None else f"{h_max:g} m"
+    check_size(f"{d.source or 'description'}: mesh.max_element_length", estimate,
+               detail=f"{size} gives {n_el:.3g} elements ({n_dof:.3g} DOFs), which")
+
+
+def _mesh_nodes(d: BeamDescription) -> np.ndarray:
+    """Nodes at the ends, segment joints and patch edges; intervals split to the maximum size."""
+    merged = _key_nodes(d)
+    counts = _interval_elements(d, merged)
+    pieces = [np.linspace(xa, xb, n + 1)[:-1]
+              for (xa, xb), n in zip(itertools.pairwise(merged), counts, strict=True)]
+    return np.append(np.concatenate(pieces), d.length)
 
 
 def _node_at(x: np.ndarray, pos: float, length: float) -> int:
@@ -656,10 +714,14 @@ def build_model(
         ``boundary``): Guyan needs a nonsingular translational stiffness block, SEREP onto the
         rotations cannot see a rigid translation; or the modal damping lists more ratios than
         the model has modes (key ``damping.ratios``).
+    ResourceLimitError
+        The mesh (``mesh.max_element_length``) is so fine that the model's dense matrices
+        would exceed the memory limit (:mod:`ident.foundation.limits`).
     """
     check_choice(reduction, "reduction", REDUCTIONS)
     if n_modes is not None and reduction != "serep":
         raise InputError("n_modes applies to reduction='serep' only")
+    _check_mesh(description, dense=True)
     fe = build_fe(description)
     M, K = fe.assemble()
     C = np.zeros_like(M)

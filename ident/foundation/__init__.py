@@ -15,6 +15,9 @@ figures
     Figures: a new axes (or the one given) and a figure as PNG, written atomically.
 lazy
     Lazy package namespaces (PEP 562).
+limits
+    Resource guards: a size that scales memory is checked against a limit before it is
+    allocated.
 provenance
     Provenance of outputs: the project version and the SHA-256 of every input file.
 resources
@@ -46,6 +49,13 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "figure_png": "ident.foundation.figures",
     "new_figure": "ident.foundation.figures",
     "lazy_exports": "ident.foundation.lazy",
+    "DEFAULT_MAX_MEMORY": "ident.foundation.limits",
+    "MAX_MEMORY_ENV": "ident.foundation.limits",
+    "ResourceLimitError": "ident.foundation.limits",
+    "check_size": "ident.foundation.limits",
+    "format_bytes": "ident.foundation.limits",
+    "max_memory": "ident.foundation.limits",
+    "parse_bytes": "ident.foundation.limits",
     "file_sha256": "ident.foundation.provenance",
     "package_version": "ident.foundation.provenance",
     "provenance_record": "ident.foundation.provenance",

@@ -46,6 +46,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from ident.foundation.errors import InputError, NumericalError
+from ident.foundation.limits import check_size
 from ident.foundation.validation import ShapeError, as_float_array, check_choice
 from ident.recording.datasets import FRFData, ModalResult
 
@@ -576,6 +577,12 @@ def lscf(
         )
     if not np.any(band.H):
         raise InputError(f"{where}, and every FRF is zero on them: nothing to fit")
+    # the lag sums (2 n_max + 1 lags of the lines, of H and of H^H H, complex) and the
+    # reduced normal matrix of the highest order with its workspace
+    lags = 2 * n_max + 1
+    check_size("max_order", 16.0 * lags * (n_f + l * m * m + l * m) + 16.0 * n_f * l * m * m
+               + 3 * 8.0 * ((n_max + 1) * m) ** 2,
+               detail=f"order {n_max} on {n_f} lines of {l} x {m} FRFs")
     dt = 1.0 / (2.0 * hi)
     r, s, t = _lscf_lag_sums(band.omega, band.H, dt, n_max)
     sweep = []
@@ -925,6 +932,11 @@ def era(
     n_max = order_list[-1]
     rows = int(rows) if rows is not None else max(2, math.ceil(1.5 * n_max / l) + 1)
     avail = n_t - rows - 1
+    if avail < 1:
+        raise InputError(
+            f"{n_t} samples are too few for order {n_max} with {rows} block rows of {l} "
+            "responses: lower max_order (or rows)"
+        )
     cols = min(avail, max(n_max, 4000 // q)) if cols is None else int(cols)
     if not 1 <= cols <= avail:
         raise InputError(f"cols must be in [1, {avail}] for {n_t} samples, got {cols}")
@@ -933,6 +945,9 @@ def era(
             f"{n_t} samples of {l} responses x {q} references are too few for order {n_max} "
             f"with {rows} block rows"
         )
+    # H0, H1 and the SVD's U and Vt (float64)
+    check_size("max_order", 4 * 8.0 * rows * l * cols * q,
+               detail=f"order {n_max} ({rows * l} x {cols * q} Hankel matrices)")
     H0 = _hankel(Y, rows, cols, 0)
     H1 = _hankel(Y, rows, cols, 1)
     try:
