@@ -355,6 +355,8 @@ def free_decay_segments(
     """
     u = as_float_array(references, "references", ndim=2)
     N = u.shape[0]
+    if N == 0:
+        raise InputError("references: no samples (0 rows): there are no free decays to find")
     if not (math.isfinite(fs) and fs > 0):
         raise InputError(f"fs must be a positive number of Hz, got {fs!r}")
     peak = np.max(np.abs(u), axis=0)
@@ -628,6 +630,9 @@ def innovations_from_recording(
         data = rec.read_time(group, channels=channels)
         excitation = dict(rec.setup.excitation)
     samples = np.asarray(data.data, dtype=float)
+    if samples.shape[0] == 0:
+        raise InputError(f"{path}: time group {data.group!r} has 0 samples: there is nothing "
+                         "to validate the model on")
     r, m = len(sensors), len(references)
     y, ref, zm = samples[:, :r], samples[:, r:r + m], samples[:, r + m:]
     frame = excitation.get("frame_samples")

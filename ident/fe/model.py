@@ -282,7 +282,14 @@ class StructuralModel:
             with np.load(p, allow_pickle=False) as z:
                 arrays = {k: np.array(z[k]) for k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise ModelFileError(f"{p} is not a model file ({exc})") from exc
+            # numpy's own text may advise allow_pickle for an .npz of objects: wrong (a model
+            # file holds plain arrays) and unsafe (unpickling runs code), so it is not shown
+            reason = ("not an .npz archive of plain arrays" if "pickle" in str(exc)
+                      else str(exc))
+            raise ModelFileError(
+                f"{p} is not a model file ({reason}; a model file is what 'piezo beam -o' or "
+                "'piezo identify -o' writes)"
+            ) from exc
         try:
             meta = json.loads(str(arrays.pop("meta")))
         except (KeyError, json.JSONDecodeError) as exc:

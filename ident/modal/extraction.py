@@ -438,6 +438,10 @@ def _band(frf: FRFData, fmin: float | None, fmax: float | None) -> tuple[FRFData
     hi = float(frf.f[-1]) if fmax is None else float(fmax)
     if not 0 < lo < hi:
         raise InputError(f"the band must satisfy 0 < fmin < fmax, got fmin={lo}, fmax={hi} Hz")
+    top = float(frf.f[-1])
+    if hi > top * (1 + 1e-9):
+        raise InputError(f"fmax = {hi:g} Hz is above the FRFs' last line, {top:g} Hz (the "
+                         "Nyquist frequency fs/2 of a test): lower fmax")
     return frf.band(lo, hi), lo, hi
 
 
@@ -923,6 +927,9 @@ def era(
     if lo >= fs / 2:
         raise InputError(f"the band {lo:g}-{hi:g} Hz lies beyond the data, which end at "
                          f"fs/2 = {fs / 2:g} Hz: lower fmin")
+    if hi > fs / 2 * (1 + 1e-9):
+        raise InputError(f"fmax = {hi:g} Hz is above the Nyquist frequency fs/2 = {fs / 2:g} Hz "
+                         "of the data: lower fmax")
     stop = Y.shape[0] if n_samples is None else start + int(n_samples)
     if not 0 <= start < stop <= Y.shape[0]:
         raise InputError(f"start={start}, n_samples={n_samples} do not fit {Y.shape[0]} samples")

@@ -348,6 +348,8 @@ def frf_from_recording(
         )
     exc = setup.excitation.get("excitation", setup.excitation.get("type", ""))
     window = window or _WINDOWS.get(exc, "hann")
+    if nperseg is not None and int(nperseg) < 2:  # 0 is a mistake, not "the default"
+        raise InputError(f"nperseg must be at least 2 samples, got {nperseg}")
     nperseg = int(nperseg or setup.excitation.get("frame_samples") or 0)
     if nperseg <= 0:
         raise InputError("the recording does not state a frame length: give nperseg")

@@ -9,6 +9,7 @@ file is left, and an existing one is not touched.
 
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import os
@@ -127,6 +128,17 @@ def _merge_channels(
     return tuple(out)
 
 
+def _check_date(date: Any) -> None:
+    """A setup date given by the user must be ISO 8601 (the profile's format), or empty."""
+    if date is None or date == "":
+        return
+    try:
+        datetime.datetime.fromisoformat(str(date))
+    except ValueError:
+        raise InputError(f"setup date {date!r} is not an ISO 8601 date or time (e.g. "
+                         "2026-12-14 or 2026-12-14T09:30:00)") from None
+
+
 def ingest(
     paths: Sequence[str | os.PathLike[str]],
     output: str | os.PathLike[str],
@@ -172,9 +184,11 @@ def ingest(
     ------
     ValueError
         Bad input (truncated, corrupt, non-uniform time, NaN, duplicate channels, unknown
-        units, a channel map that does not match), named with the file; no output is written.
+        units, a channel map that does not match, a setup date not in ISO 8601), named with
+        the file; no output is written.
     """
     check_choice(dtype, "dtype", ("float32", "float64"))
+    _check_date((setup or {}).get("date"))
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     inputs = [Path(p) for p in paths]

@@ -109,6 +109,9 @@ class Recording:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise RecordingError(f"recording {self.path} is a folder, not a recording file "
+                                 "(.mcap)")
         if not self.path.is_file():
             raise RecordingError(f"recording {self.path} does not exist")
         self._fh = open(self.path, "rb")  # closed by close() or on a failed open

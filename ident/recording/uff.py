@@ -842,6 +842,14 @@ def export_uff(
     progress : callable, optional, keyword-only
         Called with the number of samples written per step (for a progress bar).
     """
+    with Recording(recording) as rec:  # an empty selection writes no empty file
+        if not (list(rec.groups) if groups is None else groups) and not (
+                rec.frf_names if frfs is None else frfs):
+            raise InputError(
+                f"{rec.path}: nothing to export: no time groups and no FRF sets selected (it "
+                f"has time groups: {', '.join(rec.groups) or 'none'}; FRF sets: "
+                f"{', '.join(rec.frf_names) or 'none'})"
+            )
     with Recording(recording) as rec, atomic_output(output, "wb") as fh:
         for gname in rec.groups if groups is None else groups:
             g = rec.group(gname)
