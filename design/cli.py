@@ -40,7 +40,10 @@ EXIT_INTERRUPTED = 130
 
 _EPILOG = (
     "exit status: 0 done; 2 bad input (one line 'piezo: error: ...'); 70 internal error, a "
-    "defect in piezo (one line; --debug shows the traceback); 130 interrupted."
+    "defect in piezo (one line; --debug shows the traceback); 130 interrupted. A setting "
+    "estimated to need more memory than 8 GiB (a mesh, a model order, a simulated test, a time "
+    "history, a sweep) is bad input; the environment variable PIEZO_MAX_MEMORY (e.g. 32G) "
+    "raises the limit."
 )
 
 
