@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from design.analysis.innovations import free_decay_segments, innovations_from_recording
-from design.analysis.simulation import initial_response
+from design.analysis.simulation import compensator_response, initial_response
 from design.cli import EXIT_INPUT, main
 from design.compensators.spillover import mesh_for_elements
 from design.studies.sweep import (
@@ -60,6 +60,8 @@ def test_initial_response_refuses_a_long_history():
                        r"steps of 4 values\) would need about 3\.55 PiB of memory"):
         initial_response(A, B, C, None, [1.0, 0.0], duration=1e9, dt=1e-5)
     assert initial_response(A, B, C, None, [1.0, 0.0], duration=0.1, dt=1e-3).t.size == 101
+    with pytest.raises(ResourceLimitError, match=r"^duration: 1e\+09 s at dt 1e-05 s .* PiB"):
+        compensator_response(A, B, C, np.zeros((1, 1)), [1.0, 0.0], duration=1e9, dt=1e-5)
 
 
 def test_piezo_design_refuses_a_design_file_duration(tmp_path, data_dir, model_file, capsys):
