@@ -40,7 +40,10 @@ EXIT_INTERRUPTED = 130
 
 _EPILOG = (
     "exit status: 0 done; 2 bad input (one line 'piezo: error: ...'); 70 internal error, a "
-    "defect in piezo (one line; --debug shows the traceback); 130 interrupted."
+    "defect in piezo (one line; --debug shows the traceback); 130 interrupted. A setting "
+    "estimated to need more memory than 8 GiB (a mesh, a model order, a simulated test, a time "
+    "history, a sweep) is bad input; the environment variable PIEZO_MAX_MEMORY (e.g. 32G) "
+    "raises the limit."
 )
 
 
@@ -225,10 +228,11 @@ def _add_sweep_command(subparsers: argparse._SubParsersAction) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from design.studies.sweep import PlacementSweep, run_sweep
+    from design.studies.sweep import PlacementSweep, check_sweep_size, run_sweep
     from ident.fe.description import load_description
 
     _check_folder(args, (".json", ".csv", ".png"), beam="the beam description BEAM")
+    check_sweep_size(math.prod(n for _, (_, _, n) in args.vary), "--vary")  # before linspace
     grid = {key: np.linspace(a, b, n).tolist() for key, (a, b, n) in args.vary}
     sweep = PlacementSweep.from_description(
         load_description(args.beam), grid, damping_ratios=args.damping_ratios,

@@ -76,8 +76,8 @@ def _cmd_beam(args: argparse.Namespace) -> int:
     check_outputs(inputs={"the beam description BEAM.toml": args.description},
                   outputs={"-o": args.output})
     description = load_description(args.description)
+    model = build_model(description, reduction=args.reduction)  # first: it checks the mesh size
     fe = build_fe(description)
-    model = build_model(description, reduction=args.reduction)
     modes = normal_modes(model.M, model.K, n_modes=min(args.frequencies, model.n_dof))
     # frequency_table and patch_table, printed without importing pandas (fast start)
     freqs = text_table(["mode", "omega [rad/s]", "f [Hz]"],

@@ -15,6 +15,9 @@ figures
     Figures: a new axes (or the one given) and a figure as PNG, written atomically.
 lazy
     Lazy package namespaces (PEP 562).
+limits
+    Resource guards: a size that scales memory is checked against a limit before it is
+    allocated.
 outputs
     A command's outputs: never one of its inputs, and all of them or none.
 provenance
@@ -48,6 +51,13 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "figure_png": "ident.foundation.figures",
     "new_figure": "ident.foundation.figures",
     "lazy_exports": "ident.foundation.lazy",
+    "DEFAULT_MAX_MEMORY": "ident.foundation.limits",
+    "MAX_MEMORY_ENV": "ident.foundation.limits",
+    "ResourceLimitError": "ident.foundation.limits",
+    "check_size": "ident.foundation.limits",
+    "format_bytes": "ident.foundation.limits",
+    "max_memory": "ident.foundation.limits",
+    "parse_bytes": "ident.foundation.limits",
     "StagedOutputs": "ident.foundation.outputs",
     "check_outputs": "ident.foundation.outputs",
     "same_file": "ident.foundation.outputs",
