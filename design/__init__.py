@@ -33,7 +33,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "lqg_discrete": "design.compensators.lqg",
     "ModalStateSpace": "design.compensators.spillover",
     "SpilloverResult": "design.compensators.spillover",
-    "full_beam_model": "design.compensators.spillover",
     "modal_state_space": "design.compensators.spillover",
     "spillover": "design.compensators.spillover",
     "balancing_scale": "design.solvers.balancing",

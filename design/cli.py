@@ -271,11 +271,12 @@ def _spillover(args: argparse.Namespace) -> int:
     import numpy as np
 
     from design.analysis.tables import render_table
-    from design.compensators.spillover import full_beam_model, spillover, spillover_table
+    from design.compensators.spillover import spillover, spillover_table
     from design.solvers.output_feedback import optimal_output_feedback
     from design.studies.cases import default_design_file, load_design_file, resolve_case
     from design.studies.sweep_plots import plot_spillover
     from ident.fe.description import load_description
+    from ident.fe.full_model import full_beam_model
     from ident.fe.model import StructuralModel
     from ident.foundation.figures import axes, figure_png
     from ident.foundation.outputs import write_files

@@ -38,10 +38,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "ModalStateSpace": "design.compensators.spillover",
     "ROLES": "design.compensators.spillover",
     "SpilloverResult": "design.compensators.spillover",
-    "full_beam_model": "design.compensators.spillover",
-    "mesh_for_elements": "design.compensators.spillover",
     "modal_state_space": "design.compensators.spillover",
     "spillover": "design.compensators.spillover",
     "spillover_table": "design.compensators.spillover",
-    "with_modal_damping": "design.compensators.spillover",
 })

@@ -12,6 +12,8 @@ conditioning
     Signal-conditioning ("modal") feedback, Eqs. (29-38), as one coupled first-order system.
 description
     The beam description: a TOML file a lab engineer writes for their specimen.
+full_model
+    The full (unreduced) FE model of a beam at a chosen mesh, with modal damping.
 model
     The structural model shared by identification and design.
 piezo
@@ -29,12 +31,12 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "PatchPlacement": "ident.fe.beam",
     "REDUCTIONS": "ident.fe.beam",
     "beam_element_mass": "ident.fe.beam",
-    "model_memory": "ident.fe.beam",
     "beam_element_stiffness": "ident.fe.beam",
     "build_fe": "ident.fe.beam",
     "build_model": "ident.fe.beam",
     "frequency_table": "ident.fe.beam",
     "hermite_shape": "ident.fe.beam",
+    "model_memory": "ident.fe.beam",
     "patch_rows": "ident.fe.beam",
     "patch_table": "ident.fe.beam",
     "calibrate_modes": "ident.fe.calibration",
@@ -59,6 +61,9 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "Segment": "ident.fe.description",
     "load_description": "ident.fe.description",
     "parse_description": "ident.fe.description",
+    "full_beam_model": "ident.fe.full_model",
+    "mesh_for_elements": "ident.fe.full_model",
+    "with_modal_damping": "ident.fe.full_model",
     "MODEL_FORMAT": "ident.fe.model",
     "MODEL_FORMAT_VERSION": "ident.fe.model",
     "ModelFileError": "ident.fe.model",

@@ -12,8 +12,8 @@ import pytest
 import scipy.linalg
 
 from design.cli import main
-from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
+from ident.fe.full_model import with_modal_damping
 from ident.foundation.provenance import file_sha256, package_version
 from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test

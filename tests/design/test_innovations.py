@@ -20,8 +20,8 @@ from design.analysis.innovations import (
     virtual_sensing_table,
     whiteness_test,
 )
-from design.compensators.spillover import with_modal_damping
 from ident import build_model, load_description
+from ident.fe.full_model import with_modal_damping
 from ident.foundation.errors import InputError
 from ident.recording.setup import ChannelInfo
 from ident.virtual_test import TestSystem, simulate_test

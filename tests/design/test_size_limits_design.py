@@ -15,7 +15,6 @@ import pytest
 from design.analysis.innovations import free_decay_segments, innovations_from_recording
 from design.analysis.simulation import compensator_response, initial_response
 from design.cli import EXIT_INPUT, main
-from design.compensators.spillover import mesh_for_elements
 from design.studies.sweep import (
     PlacementSweep,
     RobustnessSweep,
@@ -25,6 +24,7 @@ from design.studies.sweep import (
 )
 from ident.fe.beam import build_model
 from ident.fe.description import load_description
+from ident.fe.full_model import mesh_for_elements
 from ident.foundation.errors import InputError
 from ident.foundation.limits import MAX_MEMORY_ENV, ResourceLimitError
 from ident.recording import ChannelInfo, RecordingWriter, TestSetup

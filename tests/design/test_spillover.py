@@ -7,16 +7,10 @@ import numpy as np
 import pytest
 
 from design.compensators.compensator import closed_loop
-from design.compensators.spillover import (
-    full_beam_model,
-    mesh_for_elements,
-    modal_state_space,
-    spillover,
-    spillover_table,
-    with_modal_damping,
-)
+from design.compensators.spillover import modal_state_space, spillover, spillover_table
 from design.studies.paper import load_paper_example
 from ident import build_fe, build_model, load_description
+from ident.fe.full_model import full_beam_model, mesh_for_elements, with_modal_damping
 
 EX = load_paper_example()
 GA = EX.table4["a"]
