@@ -1,4 +1,4 @@
-"""Sweeps: 1,000 placement designs on the paper's beam, locally and on a dask.distributed
+"""Sweeps: placement designs on the paper's beam, locally and on a dask.distributed
 LocalCluster (same results), resuming after an interruption (a partial run and a killed
 process) without repeating a finished design, weight and Monte Carlo sweeps."""
 
@@ -10,17 +10,20 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 import pytest
 
+import design.solvers.output_feedback as output_feedback
 from design.solvers.output_feedback import optimal_output_feedback
 from design.studies.paper import load_paper_example
 from design.studies.sweep import (
     PlacementSweep,
     RobustnessSweep,
     SweepFolderError,
+    SweepResult,
     WeightSweep,
     load_sweep_table,
     robustness_summary,
@@ -42,47 +45,90 @@ def _grid(n1: int, n2: int, n3: int) -> dict:
     }
 
 
+# The sweep tests used to run the whole grid _grid(20, 10, 5), 1,000 designs, three times over
+# (locally, on a LocalCluster, 600 of them in the killed process). What the 1,000 proved beyond
+# the saved files is that every design converges, also where J itself is only accurate to
+# ~1e-10 (closed-loop eigenvectors conditioned ~1e6): there the last Newton step is judged by
+# the gradient, since its decrease ratio is round-off (output_feedback._within_round_off).
+# Those designs all lie in one slice of the grid, pair2 at its last position 0.18 (measured by
+# evaluating all 1,000 with and without that acceptance): it engages at points 149, 248, 296
+# and 445 only, without it 149, 248 and 445 stop with "trust region collapsed" at
+# stationarity 1.4e-10 to 2.1e-10, and 48 of the 50 worst-conditioned closed loops of the
+# 1,000 are on the slice. That slice, 100 designs with the grid's own values, proves the claim
+# with a tenth of the designs (without the acceptance the same 3 of its designs fail); the
+# test counts the steps judged at the round-off floor, so a change that moves the hard
+# designs off the slice fails it rather than leaving a test that no longer tests anything.
+# The LocalCluster and resume tests prove equality and bookkeeping, which do not depend on the
+# number of designs: they run the slice and 120 designs. (`python benchmarks/bench_sweep.py
+# --designs 1000` still runs the whole grid, timing it, without checking convergence.)
+SLICE = {**_grid(20, 10, 5), "pair2.position": _grid(20, 10, 5)["pair2.position"][-1:]}
+
+
 @pytest.fixture(scope="module")
 def beam(data_dir):
     return load_description(data_dir / "beam" / "paper_beam.toml")
 
 
 @pytest.fixture(scope="module")
-def big_sweep(beam):
-    return PlacementSweep.from_description(beam, _grid(20, 10, 5), damping_ratios=RATIOS)
+def slice_sweep(beam):
+    return PlacementSweep.from_description(beam, SLICE, damping_ratios=RATIOS)
+
+
+@dataclass(frozen=True)
+class _LocalRun:
+    result: SweepResult
+    round_off_steps: int  # Newton steps judged by the gradient (J at its round-off floor)
 
 
 @pytest.fixture(scope="module")
-def local_run(big_sweep, tmp_path_factory):
+def spied_local_run(slice_sweep, tmp_path_factory):
+    within = output_feedback._within_round_off
+    seen: list[bool] = []
+
+    def spy(*args, **kwargs):
+        result = within(*args, **kwargs)
+        seen.append(result)  # list.append is atomic: safe from the sweep's threads
+        return result
+
     folder = tmp_path_factory.mktemp("sweep") / "local"
-    return run_sweep(big_sweep, folder, workers=2, progress=False)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(output_feedback, "_within_round_off", spy)
+        res = run_sweep(slice_sweep, folder, workers=2, chunk_size=10, progress=False)
+    return _LocalRun(res, sum(seen))
+
+
+@pytest.fixture(scope="module")
+def local_run(spied_local_run):
+    return spied_local_run.result
 
 
 def _stable_part(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=VOLATILE).sort_values("point").reset_index(drop=True)
 
 
-@pytest.mark.slow
-def test_placement_sweep_of_1000_designs_locally(local_run, big_sweep):
-    res = local_run
-    assert res.n_points == 1000 and res.complete and res.n_evaluated == 1000
-    assert (res.table["status"] == "ok").sum() == 1000
-    # Every design converges, also the few where J itself is only accurate to ~1e-10
-    # (closed-loop eigenvectors conditioned ~1e6): there the last Newton step is judged by the
-    # gradient, since the decrease ratio is round-off (without that, 1-3 of these designs,
-    # depending on round-off, stopped with "trust region collapsed" at stationarity 1.4e-10 to
-    # 2.1e-10).
+def test_placement_sweep_locally_converges_at_the_round_off_floor_of_J(spied_local_run):
+    res = spied_local_run.result
+    assert res.n_points == 100 and res.complete and res.n_evaluated == 100
+    assert (res.table["status"] == "ok").sum() == 100
+    # the slice holds designs where J is at its round-off floor (see above): without them this
+    # test would no longer test what it claims
+    assert spied_local_run.round_off_steps > 0
+    # Every design converges, also the few where J itself is only accurate to ~1e-10: there the
+    # last Newton step is judged by the gradient, since the decrease ratio is round-off
+    # (without that, 1-3 designs of the 1,000-design grid, all on this slice, depending on
+    # round-off, stopped with "trust region collapsed" at stationarity 1.4e-10 to 2.1e-10).
     assert res.table["converged"].all()
     assert (res.table["message"] == "").all()
     assert (res.table["stationarity [-]"] <= 1e-10).all()
-    assert res.table["point"].tolist() == list(range(1000))
+    assert res.table["point"].tolist() == list(range(100))
     # every design stabilizes and adds damping to mode 1 (open loop 0.0178)
     assert (res.table["spectral abscissa [1/s]"] < 0).all()
     assert (res.table["zeta_1 [-]"] > 0.0178).all()
     # saved: the parts hold every point once, results.csv is the table, a figure was drawn
     parts = sorted((res.folder / "parts").glob("part-*.csv"))
+    assert len(parts) == 10
     points = pd.concat([pd.read_csv(p)["point"] for p in parts])
-    assert sorted(points) == list(range(1000))
+    assert sorted(points) == list(range(100))
     saved = pd.read_csv(res.folder / "results.csv",
                         dtype={"message": object, "status": object, "run": object})
     saved["message"] = saved["message"].fillna("")
@@ -94,14 +140,19 @@ def test_placement_sweep_of_1000_designs_locally(local_run, big_sweep):
 
 @pytest.mark.slow
 def test_placement_sweep_on_a_local_cluster_gives_the_same_results(
-        local_run, big_sweep, tmp_path):
+        local_run, slice_sweep, tmp_path):
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                      dashboard_address=None) as cluster:
-        res = run_sweep(big_sweep, tmp_path / "cluster", address=cluster.scheduler_address,
-                        progress=False, figure=False)
-    assert res.complete and res.n_evaluated == 1000
+    # 10 chunks on 2 workers come back out of order: enough to prove the equality.
+    # No fixed port: the workers are threads of this process on inproc:// (scheduler_port=0),
+    # and the scheduler's HTTP server, which it starts even without a dashboard, gets a free
+    # port (":0"; dashboard_address=None means its default 8787, and when that is taken
+    # distributed warns and moves, which fails here where warnings are errors).
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, scheduler_port=0,
+                      dashboard_address=":0") as cluster:
+        res = run_sweep(slice_sweep, tmp_path / "cluster", address=cluster.scheduler_address,
+                        chunk_size=10, progress=False, figure=False)
+    assert res.complete and res.n_evaluated == 100
     assert res.scheduler == cluster.scheduler_address
     # chunks come back in any order; sorted by point the numbers are bit-identical
     pd.testing.assert_frame_equal(_stable_part(res.table), _stable_part(local_run.table),
@@ -125,15 +176,17 @@ def test_resume_after_a_partial_run_repeats_nothing(beam, tmp_path):
     assert third.n_evaluated == 0 and third.n_resumed == 60
 
 
+# 120 designs, 24 parts of 5: the process is killed once 4 parts are saved, with 100 designs
+# (about 9 s of work) still to go, so it is killed part-way however fast the machine
+KILLED_GRID = {"pair1.position": np.linspace(0.0, 0.08, 20).tolist(),
+               "pair2.position": [0.11, 0.18],
+               "pair1.length": np.linspace(0.01, 0.03, 3).tolist()}
+
 _KILLED_SCRIPT = textwrap.dedent("""
-    import numpy as np
     from design.studies.sweep import PlacementSweep, run_sweep
     from ident import load_description
     beam = load_description({beam!r})
-    grid = {{"pair1.position": np.linspace(0.0, 0.08, 20),
-             "pair2.position": np.linspace(0.11, 0.18, 10),
-             "pair1.length": np.linspace(0.01, 0.03, 3)}}
-    sweep = PlacementSweep.from_description(beam, grid, damping_ratios={ratios!r})
+    sweep = PlacementSweep.from_description(beam, {grid!r}, damping_ratios={ratios!r})
     run_sweep(sweep, {folder!r}, chunk_size=5, workers=1, progress=False)
 """)
 
@@ -142,7 +195,7 @@ _KILLED_SCRIPT = textwrap.dedent("""
 def test_resume_after_the_process_is_killed(beam, data_dir, tmp_path):
     folder = tmp_path / "killed"
     script = _KILLED_SCRIPT.format(beam=str(data_dir / "beam" / "paper_beam.toml"),
-                                   ratios=RATIOS, folder=str(folder))
+                                   grid=KILLED_GRID, ratios=RATIOS, folder=str(folder))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     try:
@@ -159,15 +212,12 @@ def test_resume_after_the_process_is_killed(beam, data_dir, tmp_path):
         stderr = proc.communicate(timeout=30)[1]
     assert proc.returncode == -signal.SIGKILL, stderr.decode()[-2000:]
     before = load_sweep_table(folder)
-    assert 0 < len(before) < 600  # killed part-way
-    sweep = PlacementSweep.from_description(beam, {
-        "pair1.position": np.linspace(0.0, 0.08, 20),
-        "pair2.position": np.linspace(0.11, 0.18, 10),
-        "pair1.length": np.linspace(0.01, 0.03, 3)}, damping_ratios=RATIOS)
+    assert 0 < len(before) < 120  # killed part-way
+    sweep = PlacementSweep.from_description(beam, KILLED_GRID, damping_ratios=RATIOS)
     res = run_sweep(sweep, folder, workers=2, progress=False, figure=False)
     assert res.n_resumed == len(before)
-    assert res.n_evaluated == 600 - len(before)
-    assert res.complete and res.table["point"].tolist() == list(range(600))
+    assert res.n_evaluated == 120 - len(before)
+    assert res.complete and res.table["point"].tolist() == list(range(120))
     kept = res.table[res.table["point"].isin(before["point"])].reset_index(drop=True)
     pd.testing.assert_frame_equal(kept, before.reset_index(drop=True), check_exact=True)
 
@@ -252,14 +302,18 @@ def test_monte_carlo_probability_of_instability(tmp_path):
 def test_sweep_figures(local_run):
     from design.studies.sweep_plots import plot_robustness, plot_sweep
 
-    lines = plot_sweep(local_run.table, "pair1.position [m]", by="pair2.position [m]")
-    assert len(lines) == 10  # one per pair2 position
-    # each line is the best over pair1.length at each pair1 position
-    best = local_run.table.groupby(["pair2.position [m]", "pair1.position [m]"])[
-        "min zeta [-]"].max()
-    first = best.loc[local_run.table["pair2.position [m]"].min()]
-    assert np.array_equal(lines[0].get_ydata(), first.to_numpy())
-    bars = plot_robustness(local_run.table, bins=10)
+    table = local_run.table  # pair1 position x length, pair2 at one position
+    lines = plot_sweep(table, "pair1.position [m]", by="pair1.length [m]")
+    assert len(lines) == 5  # one per pair1 length
+    first = table[table["pair1.length [m]"] == table["pair1.length [m]"].min()]
+    assert np.array_equal(lines[0].get_ydata(),
+                          first.sort_values("pair1.position [m]")["min zeta [-]"].to_numpy())
+    # without by, one line: the best over pair1.length at each pair1 position
+    (line,) = plot_sweep(table, "pair1.position [m]")
+    best = table.groupby("pair1.position [m]")["min zeta [-]"].max()
+    assert np.array_equal(line.get_ydata(), best.to_numpy())
+    assert not np.array_equal(line.get_ydata(), lines[0].get_ydata())  # the reduction matters
+    bars = plot_robustness(table, bins=10)
     assert len(bars) == 10
     with pytest.raises(ValueError, match="no column 'nope'"):
-        plot_sweep(local_run.table, "nope")
+        plot_sweep(table, "nope")
