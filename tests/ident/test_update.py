@@ -1,14 +1,11 @@
 """Equation-error identification of M, C, K (ident.update): round trips with known truth,
 minimum change checked against independent KKT solves, invariances, noise and bad input."""
 
-import doctest
-
 import numpy as np
 import pytest
 import scipy.linalg
 import scipy.sparse
 
-import ident.update.equation_error
 from ident import StructuralModel
 from ident.fe.reduction import serep
 from ident.modal.extraction import mac
@@ -476,12 +473,11 @@ def test_update_tables_show_measured_and_identified_modes_and_the_change():
     assert tables.change.loc["K", "change [-]"] == res.change["K"]
 
 
-def test_result_is_frozen_and_documented_example_runs():
+def test_result_is_frozen_and_checks_its_fields():
     (M0, C0, K0), _, lam, phi = _small()
     res = update_matrices(M0, C0, K0, lam, phi)
     with pytest.raises(ValueError, match="read-only"):
         res.M[0, 0] = 1.0
     with pytest.raises(AttributeError):
         res.method = "other"
-    failures, tried = doctest.testmod(ident.update.equation_error, verbose=False)
-    assert tried > 0 and failures == 0
+    # the docstring example runs in tests/test_doctests.py
