@@ -11,6 +11,7 @@ import sys
 import textwrap
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -81,11 +82,12 @@ class _LocalRun:
 
 
 @pytest.fixture(scope="module")
-def spied_local_run(slice_sweep, tmp_path_factory):
+def spied_local_run(slice_sweep: PlacementSweep,
+                    tmp_path_factory: pytest.TempPathFactory) -> _LocalRun:
     within = output_feedback._within_round_off
     seen: list[bool] = []
 
-    def spy(*args, **kwargs):
+    def spy(*args: Any, **kwargs: Any) -> bool:
         result = within(*args, **kwargs)
         seen.append(result)  # list.append is atomic: safe from the sweep's threads
         return result
