@@ -26,7 +26,7 @@ from ident.foundation.validation import check_choice
 from ident.recording.daqcsv import iter_csv, read_csv_header
 from ident.recording.setup import ChannelInfo, TestSetup
 from ident.recording.uff import UFFFile, read_uff
-from ident.recording.writer import RecordingWriter
+from ident.recording.writer import TIME_DTYPES, RecordingWriter
 
 __all__ = ["FORMATS", "detect_format", "ingest", "load_channel_map"]
 
@@ -174,7 +174,7 @@ def ingest(
         Bad input (truncated, corrupt, non-uniform time, NaN, duplicate channels, unknown
         units, a channel map that does not match), named with the file; no output is written.
     """
-    check_choice(dtype, "dtype", ("float32", "float64"))
+    check_choice(dtype, "dtype", TIME_DTYPES)
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     inputs = [Path(p) for p in paths]
