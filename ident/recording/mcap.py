@@ -1,10 +1,14 @@
 """The MCAP container at the byte level: records, chunks with their CRC-32, summary and footer.
 
-:class:`McapFileWriter` writes uncompressed chunks whose CRC-32 runs on a worker thread beside
-the writes (:class:`_RunningCrc`), then the summary and footer; the reader and repair check the
-footer and the summary CRC (:func:`_check_structure`), and repair scans the data section record
-by record (:func:`_scan`) and checks attachments (:func:`_read_attachment`). Every CRC-32 is
-``_crc32`` of this module, looked up when called (a benchmark swaps it for zlib's).
+:class:`McapFileWriter` writes uncompressed chunks of at most ``chunk_size`` bytes of messages
+(or one larger message), whose CRC-32 runs on a worker thread beside the writes
+(:class:`_RunningCrc`, which also keeps a CRC-32 of each message's data on request), then the
+summary and footer. The reader and repair check the footer and the summary CRC
+(:func:`_check_structure`) and the chunks (:func:`_chunk_header`, :func:`_chunk_crc`); repair
+walks the data section record by record and splits a damaged chunk into its whole message
+records (:func:`_split_messages`); attachments are checked by :func:`_read_attachment`. Every
+CRC-32 is ``_crc32`` of this module, looked up when called (a benchmark swaps it for zlib's, and
+``_crc32_combine`` for None).
 
 References
 ----------
@@ -16,10 +20,10 @@ from __future__ import annotations
 import hashlib
 import io
 import struct
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Any, NamedTuple, Protocol
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -41,16 +45,20 @@ from mcap.records import (
 from ident.foundation.errors import InputError
 from ident.recording.profile import RecordingError, TruncatedRecordingError
 
+_crc32_combine: Callable[[int, int, int], int] | None
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
     from zlib_ng.zlib_ng import crc32 as _crc32
+    from zlib_ng.zlib_ng import crc32_combine as _crc32_combine
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
+    _crc32_combine = None
 
 __all__ = ["MAGIC", "McapFileWriter"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _CHUNK_HEADER = struct.Struct("<BQQQQIIQ")  # opcode, length, start, end, size, crc, len(""), len
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
+_CHUNK_PLACEHOLDER = bytes(_CHUNK_HEADER.size)  # the header of a chunk still being written
 
 
 def _record(record) -> bytes:
@@ -65,7 +73,9 @@ class _RunningCrc:
     The CRC and numpy's reductions release the GIL on large buffers, so checksumming and
     checking a block overlap the write of the next one. Buffers handed to :meth:`add` and
     :meth:`run` must stay unchanged until :meth:`wait`, which also raises the first error of
-    the queued work.
+    the queued work. :meth:`add_message` also appends the CRC-32 of the message's data to a
+    list (the time blocks' own checks); the chunk's CRC is then combined from it
+    (``crc32_combine``: one pass over the data) where zlib-ng provides that.
     """
 
     def __init__(self) -> None:
@@ -77,8 +87,20 @@ class _RunningCrc:
         for piece in pieces:
             self.value = _crc32(piece, self.value)
 
+    def _update_message(self, head, data, crcs: list[int]) -> None:
+        value = _crc32(head, self.value)
+        own = _crc32(data)
+        crcs.append(own)
+        combine = _crc32_combine
+        # CRC(head + data) from CRC(head) and CRC(data) without a second pass over the data
+        self.value = combine(value, own, len(data)) if combine else _crc32(data, value)
+
     def add(self, *pieces) -> None:
         self._pending.append(self._pool.submit(self._update, pieces))
+
+    def add_message(self, head, data, crcs: list[int]) -> None:
+        """Queue a message record, appending the CRC-32 of ``data`` to ``crcs``."""
+        self._pending.append(self._pool.submit(self._update_message, head, data, crcs))
 
     def run(self, fn: Callable[..., None], *args: Any) -> None:
         """Queue ``fn(*args)`` behind the checksums (its exception comes out of wait)."""
@@ -121,10 +143,14 @@ class McapFileWriter:
     path : pathlib.Path
         The file's name in messages.
     chunk_size : int, keyword-only
-        Target size [bytes] of the chunks (uncompressed).
+        Largest size [bytes] of the messages of a chunk: a new chunk starts before a message
+        that would take the current one past it, so a chunk holds at most ``chunk_size`` bytes
+        of messages, or one larger message.
     """
 
     def __init__(self, fh: IO[bytes], path: Path, *, chunk_size: int) -> None:
+        if chunk_size <= 0:
+            raise InputError(f"chunk_size must be a positive number of bytes, got {chunk_size}")
         self.path = path
         self._fh = fh
         self._chunk_size = chunk_size
@@ -223,9 +249,19 @@ class McapFileWriter:
         self._stats.attachment_count += 1
         return sha.hexdigest()
 
-    def _message(self, channel_id: int, log_time: int, sequence: int, data) -> None:
+    def _message(self, channel_id: int, log_time: int, sequence: int, data,
+                 crcs: list[int] | None = None) -> None:
+        """Write a message into the open chunk; with ``crcs``, append its data's CRC-32 there.
+
+        A chunk is closed before a message that would take it past ``chunk_size`` bytes, so a
+        damaged chunk loses at most ``chunk_size`` bytes of messages (or one larger message).
+        """
         if sequence >= 1 << 32:
             raise RecordingError("too many blocks in one time group (sequence overflow)")
+        n = len(data)
+        if self._chunk is not None and self._chunk["size"] + _MESSAGE_HEADER.size + n > \
+                self._chunk_size:
+            self._close_chunk()
         if self._chunk is None:
             start = self._fh.tell()
             self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
@@ -234,11 +270,13 @@ class McapFileWriter:
             self._crc_wait()
             self._crc.value = 0
         c = self._chunk
-        n = len(data)
         head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
                                     log_time, log_time)
         c["index"].setdefault(channel_id, []).append((log_time, c["size"]))
-        self._crc.add(head, data)
+        if crcs is None:
+            self._crc.add(head, data)
+        else:
+            self._crc.add_message(head, data, crcs)
         self._fh.write(head)
         self._fh.write(data)
         c["size"] += len(head) + n
@@ -346,40 +384,124 @@ def _check_structure(fh: IO[bytes], path: Path) -> None:
             raise RecordingError(f"{path} is corrupt: the summary section fails its CRC check")
 
 
-def _scan(fh: IO[bytes], size: int) -> Iterator[tuple[int, int, int]]:
-    """Yield ``(offset, opcode, length)`` of each complete data-section record."""
-    pos = 8
-    while pos + 9 <= size:
-        fh.seek(pos)
-        opcode, length = struct.unpack("<BQ", fh.read(9))
-        if pos + 9 + length > size or opcode == 0 or opcode > 0x0F:
-            return
-        yield pos, opcode, length
-        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
-            return
-        pos += 9 + length
+class _ChunkHeader(NamedTuple):
+    """The fields of an uncompressed chunk record before its messages."""
+
+    length: int  # of the record after opcode and length
+    start: int  # message start time [ns]
+    end: int  # message end time [ns]
+    size: int  # bytes of message records (uncompressed size)
+    crc: int  # CRC-32 of the message records (0: not computed)
+    records: int  # bytes of message records as stored
 
 
-def _read_attachment(fh: IO[bytes]) -> tuple[str, str, int]:
-    """Check the attachment record whose body starts at the position of ``fh`` (CRC-32).
+def _chunk_header(raw: bytes) -> _ChunkHeader | None:
+    """The header of the uncompressed chunk record that starts ``raw``, or None if it is not one
+    (another record, a compressed chunk, inconsistent sizes, or the writer's placeholder)."""
+    if len(raw) < _CHUNK_HEADER.size:
+        return None
+    opcode, length, start, end, size, crc, clen, records = _CHUNK_HEADER.unpack_from(raw)
+    if opcode != Opcode.CHUNK or clen != 0 or records != size or \
+            length != _CHUNK_HEADER.size - 9 + records:
+        return None
+    return _ChunkHeader(length, start, end, size, crc, records)
+
+
+def _chunk_crc(fh: IO[bytes], offset: int, length: int) -> tuple[_ChunkHeader | None, bool]:
+    """Read the chunk record at ``offset`` (``length`` bytes after opcode and length, as the
+    chunk index says) in pieces; returns its header (None if damaged) and whether its CRC-32
+    matches (a CRC of 0 is "not computed" and matches)."""
+    fh.seek(offset)
+    head = _chunk_header(fh.read(_CHUNK_HEADER.size))
+    if head is None or head.length != length:
+        return None, False
+    crc, left = 0, head.records
+    while left:
+        block = fh.read(min(1 << 20, left))
+        if not block:
+            return head, False
+        crc = _crc32(block, crc)
+        left -= len(block)
+    return head, head.crc in (0, crc)
+
+
+class _MessageRecord(NamedTuple):
+    """A message record found inside a chunk."""
+
+    offset: int  # in the chunk's message records
+    channel_id: int
+    sequence: int
+    log_time: int
+    data: memoryview
+
+
+def _split_messages(records: bytes) -> tuple[list[_MessageRecord], int]:
+    """The whole message records at the start of a chunk's ``records``, up to the first that is
+    not one (another opcode, a length past the end); returns them and the bytes they cover."""
+    view = memoryview(records)
+    out: list[_MessageRecord] = []
+    pos = 0
+    while pos + _MESSAGE_HEADER.size <= len(records):
+        opcode, length, channel_id, sequence, log_time, _ = _MESSAGE_HEADER.unpack_from(records,
+                                                                                        pos)
+        end = pos + 9 + length
+        if opcode != Opcode.MESSAGE or length < _MESSAGE_HEADER.size - 9 or end > len(records):
+            break
+        out.append(_MessageRecord(pos, channel_id, sequence, log_time,
+                                  view[pos + _MESSAGE_HEADER.size:end]))
+        pos = end
+    return out, pos
+
+
+def _read_attachment(fh: IO[bytes], length: int) -> tuple[str, str, int]:
+    """Check the attachment record whose body (``length`` bytes) starts at the position of
+    ``fh``: its fields must fill the record exactly and its CRC-32 must match.
 
     Returns ``(name, media_type, size)``, with ``fh`` at the first byte of the data.
+
+    Raises
+    ------
+    RecordingError
+        The record's fields do not add up to its length, it is cut short, or its CRC fails.
     """
-    head = fh.read(16)
-    raw_name = fh.read(struct.unpack("<I", fh.read(4))[0])
-    raw_media = fh.read(struct.unpack("<I", fh.read(4))[0])
-    size = struct.unpack("<Q", fh.read(8))[0]
+    start = fh.tell()
+    head = fh.read(20)
+    if len(head) < 20:
+        raise RecordingError("an attachment record is cut short")
+    n_name = struct.unpack_from("<I", head, 16)[0]
+    if 20 + n_name + 4 + 8 + 4 > length:
+        raise RecordingError("an attachment record's name runs past its end")
+    raw_name = fh.read(n_name)
+    raw_n_media = fh.read(4)
+    n_media = struct.unpack("<I", raw_n_media)[0] if len(raw_n_media) == 4 else length
+    if 20 + n_name + 4 + n_media + 8 + 4 > length:
+        raise RecordingError("an attachment record's media type runs past its end")
+    raw_media = fh.read(n_media)
+    raw_size = fh.read(8)
+    if len(raw_size) < 8:
+        raise RecordingError("an attachment record is cut short")
+    size = struct.unpack("<Q", raw_size)[0]
+    name = raw_name.decode(errors="replace")
+    if 20 + n_name + 4 + n_media + 8 + size + 4 != length:
+        raise RecordingError(f"attachment {name!r}: its data size does not fit its record")
     data_pos = fh.tell()
-    crc = _crc32(head + struct.pack("<I", len(raw_name)) + raw_name
-                     + struct.pack("<I", len(raw_media)) + raw_media + struct.pack("<Q", size))
+    crc = _crc32(head + raw_name + raw_n_media + raw_media + raw_size)
     left = size
     while left:
         block = fh.read(min(1 << 20, left))
+        if not block:  # the file ends inside the data: never loop on an empty read
+            raise RecordingError(f"attachment {name!r} is cut short")
         crc = _crc32(block, crc)
         left -= len(block)
-    stored = struct.unpack("<I", fh.read(4))[0]
-    name = raw_name.decode()
+    tail = fh.read(4)
+    if len(tail) < 4:
+        raise RecordingError(f"attachment {name!r} is cut short")
+    stored = struct.unpack("<I", tail)[0]
     if stored and stored != crc:
         raise RecordingError(f"attachment {name!r} fails its CRC check")
+    try:
+        decoded = (raw_name.decode(), raw_media.decode())
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"attachment at byte {start - 9} has an unreadable name") from exc
     fh.seek(data_pos)
-    return name, raw_media.decode(), size
+    return decoded[0], decoded[1], size

@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
@@ -45,6 +46,7 @@ __all__ = [
     "PROFILE",
     "PROFILE_VERSION",
     "RAW_ENCODING",
+    "Damage",
     "RecordingError",
     "TruncatedRecordingError",
 ]
@@ -63,6 +65,29 @@ class RecordingError(InputError):
 
 class TruncatedRecordingError(RecordingError):
     """A recording was cut off mid-write: it has no footer or summary (see repair_recording)."""
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A damaged record of a recording, as found by ``Recording.verify_chunks`` or repair.
+
+    Attributes
+    ----------
+    offset : int
+        Byte offset of the record in the file.
+    record : str
+        What the record is: ``"chunk"``, ``"attachment"``, ``"metadata"`` or ``"record"``
+        (one whose kind cannot be read).
+    problem : str
+        What is wrong and what it held, e.g. ``"fails its CRC check (blocks 2-3 of run1)"``.
+    """
+
+    offset: int
+    record: str
+    problem: str
+
+    def __str__(self) -> str:
+        return f"{self.record} at byte {self.offset} {self.problem}"
 
 
 def _freeze_json(value: Any, name: str) -> Any:

@@ -44,9 +44,11 @@ from ident.recording.profile import (
 )
 from ident.recording.setup import TestSetup
 
-__all__ = ["TIME_DTYPES", "RecordingWriter", "TimeGroupWriter"]
+__all__ = ["CHUNK_SIZE", "TIME_DTYPES", "RecordingWriter", "TimeGroupWriter"]
 
 TIME_DTYPES = ("float32", "float64")
+#: Default largest size [bytes] of the messages of a chunk: what one damaged chunk can lose.
+CHUNK_SIZE = 1 << 20
 
 
 class TimeGroupWriter:
@@ -88,6 +90,7 @@ class TimeGroupWriter:
         self._buf = np.empty((block_length, nch), dtype=self.dtype)
         self._fill = 0
         self._block = 0
+        self._crcs: list[int] = []  # CRC-32 of each block's data, filled on the worker thread
         self._short = False
         self.n_samples = 0
         self._closed = False
@@ -174,10 +177,11 @@ class TimeGroupWriter:
         else:
             log_time = _block_log_time(self._owner.log_time_offset_ns, self.t0, self.fs,
                                        self._block * self.block_length)
-        self._owner._message(self._channel_id, log_time, self._block, block.data.cast("B"))
+        self._owner._message(self._channel_id, log_time, self._block, block.data.cast("B"),
+                             self._crcs)
         self._block += 1
 
-    def _emit_raw(self, sequence: int, data: bytes) -> None:
+    def _emit_raw(self, sequence: int, data: bytes | memoryview) -> None:
         """Re-emit a stored block (repair and copy): ``sequence`` must be the next block."""
         row = self.dtype.itemsize * len(self.channels)
         n, rest = divmod(len(data), row)
@@ -190,17 +194,19 @@ class TimeGroupWriter:
         self.n_samples += n
 
     def close(self) -> None:
-        """Write the last (partial) block and the group's summary record."""
+        """Write the last (partial) block and the group's summary record (with the CRC-32 of
+        every block, by which repair keeps the intact blocks of a damaged chunk)."""
         if self._closed:
             return
         if self._fill:
             self._emit(self._buf[:self._fill].copy())
             self._fill = 0
-            self._owner._crc_wait()
+        self._owner._crc_wait()  # every block's CRC is in self._crcs
         if self._preview is not None:
             self._preview.close()
         self._owner._metadata("piezo.group", {
             "name": self.name, "n_samples": str(self.n_samples), "n_blocks": str(self._block),
+            "block_crc32": ",".join(f"{c:08x}" for c in self._crcs),
         })
         self._closed = True
 
@@ -267,7 +273,8 @@ class RecordingWriter(McapFileWriter):
     provenance : mapping, optional, keyword-only
         JSON-serializable record of how the recording was made.
     chunk_size : int, keyword-only
-        Target size [bytes] of the MCAP chunks (uncompressed).
+        Largest size [bytes] of the messages of an MCAP chunk (uncompressed; a larger block
+        gets a chunk of its own): what a cut or a damaged byte can lose at most.
 
     Examples
     --------
@@ -293,16 +300,17 @@ class RecordingWriter(McapFileWriter):
         *,
         log_time_offset_ns: int = 0,
         provenance: Mapping[str, Any] | None = None,
-        chunk_size: int = 4 * 1024 * 1024,
+        chunk_size: int = CHUNK_SIZE,
     ) -> None:
         if not isinstance(setup, TestSetup):
             raise TypeError(f"setup must be a TestSetup, got {type(setup).__name__}")
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size <= 0:
+            raise InputError(f"chunk_size must be a positive number of bytes, got {chunk_size!r}")
         self.path = Path(path)
         self.setup = setup
         self.log_time_offset_ns = int(log_time_offset_ns)
         if self.log_time_offset_ns < 0:
             raise InputError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
-        chunk_size = int(chunk_size)
         self._stack = contextlib.ExitStack()
         super().__init__(self._stack.enter_context(atomic_output(self.path, "wb")), self.path,
                          chunk_size=chunk_size)
@@ -484,10 +492,14 @@ class RecordingWriter(McapFileWriter):
             )
 
     def _attachment(self, name: str, media_type: str, size: int, src: _Readable,
-                    role: str = "original") -> str:
-        """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record."""
+                    role: str = "original", record: Mapping[str, str] | None = None) -> str:
+        """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record.
+
+        A copy passes the source's ``record`` (kept as it is, with its role); the caller then
+        compares its ``sha256`` with the returned digest of the bytes copied.
+        """
         digest = super()._attachment(name, media_type, size, src)
-        self._metadata("piezo.original", {
+        self._metadata("piezo.original", dict(record) if record is not None else {
             "name": name, "sha256": digest, "size": str(size), "media_type": media_type,
             "role": role,
         })
