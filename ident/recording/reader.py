@@ -1,12 +1,16 @@
 """Reading a recording through its index: :class:`Recording`.
 
-Reads seek to the chunks that hold the requested blocks; a recording cut off before its summary
-is refused with :class:`~ident.recording.profile.TruncatedRecordingError` (its complete blocks are
-recovered by :func:`~ident.recording.repair.repair_recording`).
+Reads seek to the chunks that hold the requested blocks and check their CRC-32; a recording cut
+off before its summary is refused with :class:`~ident.recording.profile.TruncatedRecordingError`,
+and one whose blocks fail their checks with :class:`~ident.recording.profile.RecordingError`
+naming the damage (their intact blocks are recovered by
+:func:`~ident.recording.repair.repair_recording`). :meth:`Recording.verify_chunks` checks every
+chunk.
 """
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import io
 import json
@@ -21,15 +25,16 @@ from types import MappingProxyType
 import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel
+from mcap.records import Channel, ChunkIndex
 
 from ident.foundation.atomic import atomic_output
 from ident.foundation.errors import InputError
 from ident.recording.datasets import FRFData, ModalResult, TimeData
-from ident.recording.mcap import _check_structure
+from ident.recording.mcap import _check_structure, _chunk_crc
 from ident.recording.profile import (
     PROFILE,
     PROFILE_VERSION,
+    Damage,
     RecordingError,
     TruncatedRecordingError,
     _block_log_time,
@@ -104,7 +109,9 @@ class Recording:
     Notes
     -----
     Use as a context manager (or call :meth:`close`). Reads seek to the chunks that hold the
-    requested blocks (chunk index of the summary); chunk CRCs are checked.
+    requested blocks (chunk index of the summary); chunk CRCs are checked. Opening checks the
+    footer, the summary CRC and that every time group's block count agrees with its samples
+    and the message statistics; :meth:`verify_chunks` checks every chunk's CRC.
     """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
@@ -151,7 +158,13 @@ class Recording:
             self.setup = TestSetup.from_dict(json.loads(meta["piezo.setup"][0]["json"]))
         except (KeyError, IndexError, json.JSONDecodeError, TypeError) as exc:
             raise RecordingError(f"{self.path} lacks a readable setup record ({exc})") from exc
-        counts = {g["name"]: int(g["n_samples"]) for g in meta.get("piezo.group", [])}
+        try:
+            counts = {g["name"]: int(g["n_samples"]) for g in meta.get("piezo.group", [])}
+            n_blocks = {g["name"]: int(g["n_blocks"]) for g in meta.get("piezo.group", [])}
+        except (KeyError, ValueError) as exc:
+            raise RecordingError(f"{self.path} is damaged: a time group's closing record is "
+                                 f"unreadable ({exc}); run 'piezo repair'") from exc
+        stats = summary.statistics.channel_message_counts if summary.statistics else None
         groups = {}
         self._topics: dict[str, Channel] = {}
         for ch in summary.channels.values():
@@ -170,6 +183,15 @@ class Recording:
                 n_samples=counts[name], block_length=int(ch.metadata["block_length"]),
                 topic=ch.topic,
             )
+            # block j holds samples j L .. (j + 1) L - 1: the counts must agree
+            stored = stats.get(ch.id, 0) if stats is not None else n_blocks[name]
+            expected = -(-counts[name] // groups[name].block_length)
+            if not stored == n_blocks[name] == expected:
+                raise RecordingError(
+                    f"{self.path} is damaged: time group {name!r} has {stored} blocks, its "
+                    f"closing record says {n_blocks[name]} blocks of {counts[name]} samples; "
+                    f"run 'piezo repair'"
+                )
         self.groups: Mapping[str, TimeGroupInfo] = MappingProxyType(groups)
         originals = {o["name"]: o for o in meta.get("piezo.original", [])}
         self.attachments = tuple(
@@ -202,6 +224,11 @@ class Recording:
     def mode_names(self) -> tuple[str, ...]:
         """Names of the mode sets (topics ``/modes/<name>``)."""
         return tuple(t[len("/modes/"):] for t in self._topics if t.startswith("/modes/"))
+
+    @property
+    def chunk_count(self) -> int:
+        """Number of MCAP chunks (each checked by its CRC-32)."""
+        return len(self._summary.chunk_indexes)
 
     @property
     def message_counts(self) -> dict[str, int]:
@@ -274,6 +301,8 @@ class Recording:
         first = _block_log_time(self.log_time_offset_ns, g.t0, g.fs, j0 * L)
         last = _block_log_time(self.log_time_offset_ns, g.t0, g.fs, j1 * L)
         units = tuple(self.setup.channel(g.channels[c]).unit for c in cols)
+        dtype = np.dtype(g.dtype).newbyteorder("<")
+        row = dtype.itemsize * len(g.channels)
         expected = j0
         try:
             for _, _, msg in self._reader.iter_messages(
@@ -284,9 +313,14 @@ class Recording:
                         f"{self.path}: group {g.name!r} block {expected} is missing "
                         f"(found block {msg.sequence})"
                     )
-                block = np.frombuffer(msg.data, dtype=np.dtype(g.dtype).newbyteorder("<"))
-                block = block.reshape(-1, len(g.channels))
                 b0 = msg.sequence * L
+                want = min(L, g.n_samples - b0)
+                if len(msg.data) != want * row:  # never hand out a short block as whole
+                    raise RecordingError(
+                        f"{self.path} is damaged: group {g.name!r} block {msg.sequence} holds "
+                        f"{len(msg.data)} bytes, {want * row} expected; run 'piezo repair'"
+                    )
+                block = np.frombuffer(msg.data, dtype=dtype).reshape(-1, len(g.channels))
                 lo, hi = max(k0 - b0, 0), min(k1 - b0, block.shape[0])
                 yield TimeData(data=block[lo:hi, cols], channels=tuple(g.channels[c] for c in cols),
                                fs=g.fs, t0=g.t0, start=b0 + lo, group=g.name, units=units)
@@ -296,7 +330,11 @@ class Recording:
         except ValueError as exc:  # CRC validation errors of the mcap reader
             if isinstance(exc, RecordingError):
                 raise
-            raise RecordingError(f"{self.path} is corrupt: {exc}") from exc
+            raise RecordingError(
+                f"{self.path} is corrupt: the chunk holding block {expected} of group "
+                f"{g.name!r} fails its CRC check ({exc}); 'piezo repair {self.path.name} -o "
+                f"FIXED.mcap' recovers the intact blocks"
+            ) from exc
         if expected != j1 + 1:
             raise RecordingError(f"{self.path}: group {g.name!r} blocks {expected}..{j1} missing")
 
@@ -331,6 +369,49 @@ class Recording:
                 raise InputError(f"group {g.name!r} has no channel {c!r} ({list(g.channels)})")
             out.append(g.channels.index(c))
         return out
+
+    # ------------------------------------------------------------------ checks
+    def verify_chunks(self) -> tuple[Damage, ...]:
+        """Check the CRC-32 of every chunk (reads the data section once, in pieces).
+
+        Returns
+        -------
+        tuple of Damage
+            One per damaged chunk, naming its offset and the blocks it holds (empty: all
+            intact).
+        """
+        chunks = sorted(self._summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        times = {g.topic: [_block_log_time(self.log_time_offset_ns, g.t0, g.fs, k)
+                           for k in range(0, g.n_samples, g.block_length)]
+                 for g in self.groups.values()}
+        damage = []
+        for k, ci in enumerate(chunks):
+            head, ok = _chunk_crc(self._fh, ci.chunk_start_offset, ci.chunk_length - 9)
+            if not ok:
+                problem = "fails its CRC check" if head is not None else "has a damaged header"
+                damage.append(Damage(ci.chunk_start_offset, "chunk",
+                                     f"{problem} (chunk {k + 1} of {len(chunks)}: "
+                                     f"{self._chunk_contents(ci, times)})"))
+        return tuple(damage)
+
+    def _chunk_contents(self, ci: ChunkIndex, times: Mapping[str, list[int]]) -> str:
+        """What a chunk holds, from its index: the blocks of time groups (by their log times
+        ``times``), and other topics."""
+        parts = []
+        for cid in sorted(ci.message_index_offsets):
+            ch = self._summary.channels.get(cid)
+            if ch is None:
+                continue
+            if ch.topic not in times:
+                parts.append(ch.topic)
+                continue
+            t = times[ch.topic]
+            j0 = bisect.bisect_left(t, ci.message_start_time)
+            j1 = bisect.bisect_right(t, ci.message_end_time) - 1
+            if j1 >= j0:
+                span = f"block {j0}" if j1 == j0 else f"blocks {j0}-{j1}"
+                parts.append(f"{span} of group {ch.metadata.get('group', ch.topic)}")
+        return ", ".join(parts) or "no messages"
 
     # ------------------------------------------------------------------ FRFs and modes
     def _single(self, topic: str):
