@@ -109,10 +109,10 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("info", help="summary of a recording",
                               description="Setup, channel map, time groups, FRF and mode sets "
-                              "and attachments of a recording.")
+                              "and attachments of a recording. Damage found is an error.")
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("--verify", action="store_true",
-                   help="recompute the SHA-256 of every attachment")
+                   help="check the CRC-32 of every chunk and the SHA-256 of every attachment")
     p.set_defaults(func=_cmd_info)
 
     p = subparsers.add_parser(
@@ -199,9 +199,10 @@ def _add_recording_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--only", choices=("time", "frf"), help="export only time data or only FRFs")
     p.set_defaults(func=_cmd_export_uff)
 
-    p = subparsers.add_parser("repair", help="recover a recording cut off mid-write",
-                              description="Copy every complete record (setup, blocks, "
-                              "attachments) of a damaged recording into a new one.")
+    p = subparsers.add_parser("repair", help="recover a damaged or cut-off recording",
+                              description="Copy every intact record (setup, blocks, "
+                              "attachments) of a damaged recording into a new one, and say "
+                              "what was lost.")
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("-o", "--output", required=True, metavar="FIXED.mcap")
     p.set_defaults(func=_cmd_repair)
@@ -256,14 +257,23 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"FRF sets: {', '.join(rec.frf_names) or '-'}")
         print(f"mode sets: {', '.join(rec.mode_names) or '-'}")
         print("attachments:")
+        damage = []
         for a in rec.attachments:
             line = f"  {a.name} ({a.media_type}, {a.size} bytes) sha256 {a.sha256}"
             if args.verify:
                 ok = rec.attachment_sha256(a.name) == a.sha256
                 line += " verified" if ok else " MISMATCH"
                 if not ok:
-                    raise InputError(f"{rec.path}: attachment {a.name} fails its SHA-256 check")
+                    damage.append(f"attachment {a.name} fails its SHA-256 check")
             print(line)
+        bad = rec.verify_chunks() if args.verify else ()
+        damage += [str(d) for d in bad]
+        print(f"chunks: {rec.chunk_count}, " + (
+            "CRC-32 not checked (--verify checks it)" if not args.verify
+            else f"{len(bad)} damaged" if bad else "CRC-32 verified"))
+        if damage:
+            raise InputError(f"{rec.path} is damaged: {'; '.join(damage)}; 'piezo repair "
+                             f"{rec.path.name} -o FIXED.mcap' recovers the rest")
     return 0
 
 
@@ -386,13 +396,26 @@ def _cmd_repair(args: argparse.Namespace) -> int:
     from ident.recording.repair import repair_recording
 
     report = repair_recording(args.recording, args.output)
-    state = "complete (nothing was cut off)" if report.complete else (
-        f"cut off: {report.lost_bytes} bytes after the last complete record dropped")
+    state = "intact (nothing lost)" if report.complete else "damaged"
+    if report.cut_off:
+        state = f"cut off: {report.lost_bytes} bytes after the last complete record dropped"
     print(f"{args.recording}: {state}")
+    for d in report.damage:
+        print(f"  damage: {d}")
     for g, n in report.samples.items():
-        print(f"  group {g}: {report.blocks[g]} blocks, {n} samples recovered")
+        lost, gaps = report.lost_samples[g], len(report.lost_blocks[g])
+        line = f"  group {g}: {report.blocks[g]} blocks, {n} samples recovered; lost: "
+        line += (f"{gaps} blocks, {lost} samples" if lost is not None else
+                 (f"{gaps} blocks, and " if gaps else "") + "whatever followed the last block "
+                 "recovered (the group's closing record is lost)")
+        print(line)
+    for name, (g, k) in report.segments.items():
+        if name != g:
+            print(f"  group {name}: {g} from sample {k} on (after lost blocks)")
     for a in report.attachments:
         print(f"  attachment {a} recovered")
+    for a in report.lost_attachments:
+        print(f"  attachment {a} lost")
     print(f"wrote {report.output}")
     return 0
 
