@@ -47,6 +47,7 @@ __all__ = [
     "PROFILE_VERSION",
     "RAW_ENCODING",
     "Damage",
+    "LeftoverRecordingWarning",
     "RecordingError",
     "TruncatedRecordingError",
 ]
@@ -65,6 +66,11 @@ class RecordingError(InputError):
 
 class TruncatedRecordingError(RecordingError):
     """A recording was cut off mid-write: it has no footer or summary (see repair_recording)."""
+
+
+class LeftoverRecordingWarning(UserWarning):
+    """The temporary file of an interrupted write of a recording was found beside it (its
+    process is gone); the message names the ``piezo repair`` command that recovers it."""
 
 
 @dataclass(frozen=True)

@@ -384,8 +384,11 @@ class _Copier:
                     raise RecordingError(
                         f"{self.src} cannot be repaired: its setup record is unreadable ({exc})"
                     ) from exc
-                self.writer = RecordingWriter(self.dst, setup, log_time_offset_ns=offset,
-                                              provenance=provenance)
+                # the source may be the temporary file of a killed write of dst: not a warning
+                self.writer = RecordingWriter(
+                    self.dst, setup, log_time_offset_ns=offset, provenance=provenance,
+                    report_leftovers=not self.src.name.startswith(f".{self.dst.name}.partial-"),
+                )
                 for p in self.pending:
                     self.writer._metadata(p.name, p.metadata)
         elif m.name in ("piezo.group", "piezo.original"):

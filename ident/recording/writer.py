@@ -15,6 +15,7 @@ import math
 import mimetypes
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -22,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ident.foundation.atomic import atomic_output
+from ident.foundation.atomic import atomic_output, partial_files
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
@@ -34,6 +35,7 @@ from ident.recording.profile import (
     PROFILE,
     PROFILE_VERSION,
     RAW_ENCODING,
+    LeftoverRecordingWarning,
     RecordingError,
     _block_log_time,
     _descriptor,
@@ -256,6 +258,20 @@ def _creation_time() -> str:
     return when.isoformat(timespec="seconds")
 
 
+def _report_leftovers(path: Path) -> None:
+    """Warn about the temporary files of killed writes of ``path`` (kept, for repair)."""
+    for p in partial_files(path):
+        if p.running:
+            continue  # another write in progress
+        fixed = path.with_name(f"{path.stem}.recovered{path.suffix}")
+        warnings.warn(
+            f"{p.path} ({p.size / 1e6:.1f} MB) is the temporary file of a write of {path.name} "
+            f"that was killed (process {p.pid} is gone); 'piezo repair {p.path} -o {fixed}' "
+            "recovers its complete blocks; delete it afterwards",
+            LeftoverRecordingWarning, stacklevel=3,
+        )
+
+
 class RecordingWriter(McapFileWriter):
     """Write a recording (streaming, atomic: a temporary file renamed over ``path`` on close).
 
@@ -275,6 +291,12 @@ class RecordingWriter(McapFileWriter):
     chunk_size : int, keyword-only
         Largest size [bytes] of the messages of an MCAP chunk (uncompressed; a larger block
         gets a chunk of its own): what a cut or a damaged byte can lose at most.
+    report_leftovers : bool, keyword-only
+        Warn (:class:`~ident.recording.profile.LeftoverRecordingWarning`) about each temporary
+        file ``.NAME.partial-<pid>-<random>`` of an earlier write of ``path`` whose process was
+        killed, naming the ``piezo repair`` command that recovers its blocks. Such files are
+        never removed automatically (a recording streamed from an acquisition may exist
+        nowhere else).
 
     Examples
     --------
@@ -301,6 +323,7 @@ class RecordingWriter(McapFileWriter):
         log_time_offset_ns: int = 0,
         provenance: Mapping[str, Any] | None = None,
         chunk_size: int = CHUNK_SIZE,
+        report_leftovers: bool = True,
     ) -> None:
         if not isinstance(setup, TestSetup):
             raise TypeError(f"setup must be a TestSetup, got {type(setup).__name__}")
@@ -311,9 +334,13 @@ class RecordingWriter(McapFileWriter):
         self.log_time_offset_ns = int(log_time_offset_ns)
         if self.log_time_offset_ns < 0:
             raise InputError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
+        if report_leftovers:
+            _report_leftovers(self.path)
         self._stack = contextlib.ExitStack()
-        super().__init__(self._stack.enter_context(atomic_output(self.path, "wb")), self.path,
-                         chunk_size=chunk_size)
+        super().__init__(
+            self._stack.enter_context(atomic_output(self.path, "wb", leftovers="keep")),
+            self.path, chunk_size=chunk_size,
+        )
         self._stack.callback(self._crc.shutdown)
         self._groups: dict[str, TimeGroupWriter] = {}
         self._done = False
