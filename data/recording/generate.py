@@ -15,7 +15,9 @@
    the two piezo actuators (on for the first quarter of each frame, 10 ms raised-cosine edges,
    then off), 6 frames of 2 s at 8192 Hz, responses of the two piezo sensors and
    the seven accelerometers' velocities, 40 dB SNR on every channel, anti-alias filter, 24-bit
-   ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it).
+   ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it),
+   in chunks of at most 1 MiB (one block each), so that a cut or a damaged byte loses at most
+   one block (docs/recording-profile.md).
 
 The same seed gives the same files, bit for bit (the recording's creation time is fixed to the
 data set's date through ``SOURCE_DATE_EPOCH``).
@@ -33,6 +35,7 @@ import numpy as np
 from ident.fe.beam import build_model
 from ident.fe.calibration import calibrate_modes
 from ident.fe.description import load_description
+from ident.recording.reader import Recording
 from ident.virtual_test import simulate_test
 
 HERE = Path(__file__).resolve().parent
@@ -71,9 +74,13 @@ def main(argv=None) -> int:
                         structure="Hanagud, Obal & Calise (1992) test beam, virtual as-built",
                         operator="data/recording/generate.py", date="2026-12-13", **TEST)
     path = sim.write(args.out / "paper_beam_test.mcap", dtype="float32", include_truth=False)
+    with Recording(path) as rec:
+        if rec.verify_chunks():
+            raise RuntimeError(f"{path} fails its own CRC checks")
+        chunks = rec.chunk_count
     lam = np.sort_complex(sim.truth.lam)
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB) and truth_model.npz; "
-          f"truth f [Hz]: {np.round(np.abs(lam) / (2 * np.pi), 3).tolist()}")
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, {chunks} chunks) and "
+          f"truth_model.npz; truth f [Hz]: {np.round(np.abs(lam) / (2 * np.pi), 3).tolist()}")
     return 0
 
 
