@@ -541,13 +541,16 @@ def _attachment_name(fh: IO[bytes], rec: _Rec) -> str:
 
 
 def _blocks(seqs: Sequence[int]) -> str:
-    """``block 3`` or ``blocks 3-5`` or ``blocks 1, 4`` (sorted)."""
+    """``block 3``, ``blocks 3-5`` or ``blocks 1, 4-6`` (sorted, runs joined)."""
     s = sorted(seqs)
-    if len(s) == 1:
-        return f"block {s[0]}"
-    if s == list(range(s[0], s[-1] + 1)):
-        return f"blocks {s[0]}-{s[-1]}"
-    return "blocks " + ", ".join(map(str, s))
+    runs: list[list[int]] = []
+    for j in s:
+        if runs and j == runs[-1][1] + 1:
+            runs[-1][1] = j
+        else:
+            runs.append([j, j])
+    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs)
+    return f"block {text}" if len(s) == 1 else f"blocks {text}"
 
 
 def _copy(src: Path, dst: Path, *, skip_topics: Sequence[str] = (), strict: bool,
