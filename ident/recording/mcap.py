@@ -75,7 +75,8 @@ class _RunningCrc:
     :meth:`run` must stay unchanged until :meth:`wait`, which also raises the first error of
     the queued work. :meth:`add_message` also appends the CRC-32 of the message's data to a
     list (the time blocks' own checks); the chunk's CRC is then combined from it
-    (``crc32_combine``: one pass over the data) where zlib-ng provides that.
+    (``crc32_combine``: one pass over the data) where zlib-ng provides that. :meth:`cut` ends a
+    chunk without waiting: its future gives the chunk's CRC once the worker gets there.
     """
 
     def __init__(self) -> None:
@@ -95,8 +96,19 @@ class _RunningCrc:
         # CRC(head + data) from CRC(head) and CRC(data) without a second pass over the data
         self.value = combine(value, own, len(data)) if combine else _crc32(data, value)
 
+    def _take(self) -> int:
+        value, self.value = self.value, 0
+        return value
+
     def add(self, *pieces) -> None:
         self._pending.append(self._pool.submit(self._update, pieces))
+
+    def cut(self) -> Future[int]:
+        """Queue the end of a chunk: the future's result is the CRC-32 of what was added since
+        the previous cut."""
+        fut = self._pool.submit(self._take)
+        self._pending.append(fut)
+        return fut
 
     def add_message(self, head, data, crcs: list[int]) -> None:
         """Queue a message record, appending the CRC-32 of ``data`` to ``crcs``."""
@@ -165,13 +177,22 @@ class McapFileWriter:
             metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
             channel_message_counts={},
         )
+        self._pos = fh.tell()
         self._chunk: dict[str, Any] | None = None
+        # closed chunks whose header waits for its CRC: (offset, header without the CRC, CRC)
+        self._unpatched: list[tuple[int, tuple[int, ...], Future[int]]] = []
         self._crc = _RunningCrc()
         self._failed: BaseException | None = None
 
+    def _put(self, data) -> None:
+        """Write at the end of the file (its position kept here: ``tell`` costs a system call
+        on a buffered file)."""
+        self._fh.write(data)
+        self._pos += len(data)
+
     def _header(self, profile: str, library: str) -> None:
-        self._fh.write(MAGIC)
-        self._fh.write(_record(Header(profile=profile, library=library)))
+        self._put(MAGIC)
+        self._put(_record(Header(profile=profile, library=library)))
 
     def _fail(self, exc: BaseException) -> None:
         """Remember an error of a write: the recording can only be discarded from now on."""
@@ -193,7 +214,7 @@ class McapFileWriter:
         schema = Schema(id=sid, name=name, encoding=encoding, data=data)
         self._schemas[sid] = schema
         self._close_chunk()
-        self._fh.write(_record(schema))
+        self._put(_record(schema))
         self._stats.schema_count += 1
         return sid
 
@@ -206,29 +227,29 @@ class McapFileWriter:
         self._channels[cid] = ch
         self._topics[topic] = cid
         self._close_chunk()
-        self._fh.write(_record(ch))
+        self._put(_record(ch))
         self._stats.channel_count += 1
         return cid
 
     def _metadata(self, name: str, data: Mapping[str, str]) -> None:
         self._close_chunk()
-        offset = self._fh.tell()
+        offset = self._pos
         rec = _record(Metadata(name=name, metadata=dict(data)))
-        self._fh.write(rec)
+        self._put(rec)
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
         self._stats.metadata_count += 1
 
     def _attachment(self, name: str, media_type: str, size: int, src: _Readable) -> str:
         """Write an attachment record streamed from ``src``; returns the SHA-256 of its data."""
         self._close_chunk()
-        offset = self._fh.tell()
+        offset = self._pos
         nb, mb = name.encode(), media_type.encode()
         # fields after opcode and length: log, create, name, media type, data length, data, crc
         length = 8 + 8 + 4 + len(nb) + 4 + len(mb) + 8 + size + 4
         head = struct.pack("<QQI", 0, 0, len(nb)) + nb + struct.pack("<I", len(mb)) + mb
         head += struct.pack("<Q", size)
-        self._fh.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
-        self._fh.write(head)
+        self._put(struct.pack("<BQ", Opcode.ATTACHMENT, length))
+        self._put(head)
         crc = _crc32(head)
         sha = hashlib.sha256()
         copied = 0
@@ -236,12 +257,12 @@ class McapFileWriter:
             copied += len(block)
             if copied > size:
                 break
-            self._fh.write(block)
+            self._put(block)
             crc = _crc32(block, crc)
             sha.update(block)
         if copied != size:
             raise RecordingError(f"attachment {name!r} changed size while being copied")
-        self._fh.write(struct.pack("<I", crc))
+        self._put(struct.pack("<I", crc))
         self._attachment_indexes.append(AttachmentIndex(
             offset=offset, length=9 + length, log_time=0, create_time=0, data_size=size,
             name=name, media_type=media_type,
@@ -263,12 +284,10 @@ class McapFileWriter:
                 self._chunk_size:
             self._close_chunk()
         if self._chunk is None:
-            start = self._fh.tell()
-            self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
+            start = self._pos
+            self._put(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
             self._chunk = {"start": start, "size": 0, "t0": log_time, "t1": log_time,
                            "index": {}}
-            self._crc_wait()
-            self._crc.value = 0
         c = self._chunk
         head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
                                     log_time, log_time)
@@ -277,8 +296,8 @@ class McapFileWriter:
             self._crc.add(head, data)
         else:
             self._crc.add_message(head, data, crcs)
-        self._fh.write(head)
-        self._fh.write(data)
+        self._put(head)
+        self._put(data)
         c["size"] += len(head) + n
         c["t0"] = min(c["t0"], log_time)
         c["t1"] = max(c["t1"], log_time)
@@ -293,34 +312,56 @@ class McapFileWriter:
             self._close_chunk()
 
     def _close_chunk(self) -> None:
+        """End the open chunk: its message indexes and chunk index now; its header (which
+        holds its CRC) once the worker has computed that, so the CRC of its last block overlaps
+        the write of the next one (:meth:`_patch_headers`)."""
         c = self._chunk
         if c is None:
             return
         self._chunk = None
-        end = self._fh.tell()
-        self._fh.seek(c["start"])
-        self._fh.write(_CHUNK_HEADER.pack(
+        end = self._pos
+        self._unpatched.append((c["start"], (
             Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
-            self._crc_wait(), 0, c["size"],
-        ))
-        self._fh.seek(end)
+        ), self._crc.cut()))
+        self._patch_headers(wait=len(self._unpatched) > 2)
         index_start = end
         offsets = {}
         for cid, recs in c["index"].items():
-            offsets[cid] = self._fh.tell()
-            self._fh.write(_record(MessageIndex(channel_id=cid, records=recs)))
+            offsets[cid] = self._pos
+            self._put(_record(MessageIndex(channel_id=cid, records=recs)))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=c["t0"], message_end_time=c["t1"], chunk_start_offset=c["start"],
             chunk_length=end - c["start"], message_index_offsets=offsets,
-            message_index_length=self._fh.tell() - index_start, compression="",
+            message_index_length=self._pos - index_start, compression="",
             compressed_size=c["size"], uncompressed_size=c["size"],
         ))
         self._stats.chunk_count += 1
 
+    def _patch_headers(self, *, wait: bool) -> None:
+        """Write the headers of closed chunks whose CRC is known (all of them with ``wait``);
+        until then a chunk's header is the placeholder (zeros) that repair recognises."""
+        if not any(wait or f.done() for _, _, f in self._unpatched):
+            return
+        keep = []
+        for start, fields, fut in self._unpatched:
+            if not (wait or fut.done()):
+                keep.append((start, fields, fut))
+                continue
+            try:
+                crc = fut.result()
+            except BaseException as exc:
+                self._fail(exc)
+                raise
+            self._fh.seek(start)
+            self._fh.write(_CHUNK_HEADER.pack(*fields, crc, 0, fields[4]))
+        self._unpatched = keep
+        self._fh.seek(self._pos)
+
     def _finish(self) -> None:
         self._close_chunk()
-        self._fh.write(_record(DataEnd(data_section_crc=0)))
-        summary_start = self._fh.tell()
+        self._patch_headers(wait=True)
+        self._put(_record(DataEnd(data_section_crc=0)))
+        summary_start = self._pos
         groups: list[tuple[int, list]] = [
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),
@@ -344,10 +385,10 @@ class McapFileWriter:
             summary += _record(o)
         crc = _crc32(summary)
         crc = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
-        self._fh.write(summary)
-        self._fh.write(_record(Footer(summary_start=summary_start,
+        self._put(summary)
+        self._put(_record(Footer(summary_start=summary_start,
                                       summary_offset_start=offset_start, summary_crc=crc)))
-        self._fh.write(MAGIC)
+        self._put(MAGIC)
 
 
 def _check_structure(fh: IO[bytes], path: Path) -> None:

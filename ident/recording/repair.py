@@ -193,7 +193,13 @@ def _walk(fh: IO[bytes], size: int, anchors: Mapping[int, tuple[int, int]]
         if not anchors:
             fh.seek(pos)
             if fh.read(_CHUNK_HEADER.size) == _CHUNK_PLACEHOLDER:
-                recs.append(_Rec(pos, Opcode.CHUNK, size - pos - 9, "open"))
+                # a chunk whose header was not written yet: its messages run up to the next
+                # other record (its message index: the walk goes on there) or the end
+                stop, cut = _messages_end(fh, pos + _CHUNK_HEADER.size, size)
+                recs.append(_Rec(pos, Opcode.CHUNK, stop - pos - 9, "open"))
+                if not cut:
+                    pos = end = stop
+                    continue
             elif opcode == Opcode.CHUNK and not fits:
                 recs.append(_Rec(pos, Opcode.CHUNK, size - pos - 9, "cut"))
             elif 0 < opcode <= 0x0F and not fits:
@@ -210,6 +216,20 @@ def _walk(fh: IO[bytes], size: int, anchors: Mapping[int, tuple[int, int]]
             break
         pos = nxt
     return recs, damage, end
+
+
+def _messages_end(fh: IO[bytes], pos: int, size: int) -> tuple[int, bool]:
+    """Where the message records from ``pos`` end, and whether the end of the file cut them
+    (then the end is the end of the file)."""
+    while pos + 9 <= size:
+        fh.seek(pos)
+        opcode, length = struct.unpack("<BQ", fh.read(9))
+        if opcode != Opcode.MESSAGE:
+            return pos, False
+        if pos + 9 + length > size:
+            break
+        pos += 9 + length
+    return size, True
 
 
 def _read_metadata(fh: IO[bytes], rec: _Rec) -> Metadata | None:
