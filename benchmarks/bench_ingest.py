@@ -5,7 +5,9 @@ Compares, in the same run and on the same array:
 * ``np.save`` of the array (page cache only; and followed by ``fsync``) - the baselines;
 * the MCAP write of the array through :class:`ident.recording.RecordingWriter` (atomic: a
   temporary file, ``fsync``, rename), and the same with ``fsync`` disabled (the writer's own
-  cost);
+  cost), in chunks of the default size (1 MiB: what one damaged chunk can lose) and of
+  ``--compare-chunk-size`` (default 4 MiB, the size before issue 14), and with the standard
+  library's CRC-32 (no ``crc32_combine``: the blocks' own CRCs then cost a second pass);
 * the whole ingest (parse + check + write + attach the original with its SHA-256) from a CSV
   file and from a UFF 58b file, each in a fresh subprocess whose peak resident memory is
   compared with that of the same subprocess ingesting a tiny file (the interpreter and
@@ -16,6 +18,7 @@ The input files are generated in a temporary folder and removed at the end.
 Usage::
 
     python benchmarks/bench_ingest.py [--seconds 600] [--channels 8] [--fs 25600] [--repeat 3]
+        [--compare-chunk-size 4194304]
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ import ident.foundation.atomic
 import ident.recording.mcap
 from ident.recording.setup import ChannelInfo, TestSetup
 from ident.recording.uff import write_uff58
-from ident.recording.writer import RecordingWriter
+from ident.recording.writer import CHUNK_SIZE, RecordingWriter
 
 CHUNK = 1 << 16
 
@@ -121,10 +124,10 @@ def _np_save(path: Path, data: np.ndarray, sync: bool) -> None:
             os.fsync(fh.fileno())
 
 
-def _mcap_write(path: Path, data: np.ndarray, fs: float) -> None:
+def _mcap_write(path: Path, data: np.ndarray, fs: float, chunk_size: int = CHUNK_SIZE) -> None:
     names = [f"ch{i + 1}" for i in range(data.shape[1])]
     setup = TestSetup(channels=tuple(ChannelInfo(n, "m/s^2") for n in names))
-    with RecordingWriter(path, setup) as rec:
+    with RecordingWriter(path, setup, chunk_size=chunk_size) as rec:
         g = rec.time_group("run1", names, fs, dtype="float32")
         for s in range(0, data.shape[0], CHUNK):
             g.write(data[s:s + CHUNK])
@@ -164,6 +167,9 @@ def main(argv=None) -> int:
     ap.add_argument("--channels", type=int, default=8)
     ap.add_argument("--fs", type=float, default=25600.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--compare-chunk-size", type=int, default=4 << 20, metavar="BYTES",
+                    help=f"chunk size to compare the default ({CHUNK_SIZE} bytes) with "
+                    "(default: %(default)s)")
     args = ap.parse_args(argv)
     n = round(args.seconds * args.fs)
     data = _signals(n, args.channels)
@@ -171,36 +177,51 @@ def main(argv=None) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_ingest_") as tmp:
         d = Path(tmp)
-        real_fsync, real_crc = ident.foundation.atomic.os.fsync, ident.recording.mcap._crc32
+        real_fsync = ident.foundation.atomic.os.fsync
+        real_crc, real_combine = ident.recording.mcap._crc32, ident.recording.mcap._crc32_combine
 
-        def without_fsync(fn, crc=real_crc):
+        def without_fsync(fn, crc=real_crc, combine=real_combine):
             def run(path: Path) -> None:
                 ident.foundation.atomic.os.fsync = lambda fd: None  # the writer's own cost
                 ident.recording.mcap._crc32 = crc
+                ident.recording.mcap._crc32_combine = combine
                 try:
                     fn(path)
                 finally:
                     ident.foundation.atomic.os.fsync = real_fsync
                     ident.recording.mcap._crc32 = real_crc
+                    ident.recording.mcap._crc32_combine = real_combine
             return run
 
         mcap = lambda p: _mcap_write(p, data, args.fs)  # noqa: E731
+        mcap_other = lambda p: _mcap_write(p, data, args.fs, args.compare_chunk_size)  # noqa: E731
         best = _interleaved({
             "save": lambda p: _np_save(p, data, False),
             "save_sync": lambda p: _np_save(p, data, True),
             "mcap": mcap,
             "mcap_nosync": without_fsync(mcap),
-            # the standard library's CRC-32, for comparison
-            "mcap_zlib": without_fsync(mcap, zlib.crc32),
+            "mcap_other": mcap_other,
+            "mcap_other_nosync": without_fsync(mcap_other),
+            # the standard library's CRC-32, for comparison (it has no crc32_combine)
+            "mcap_zlib": without_fsync(mcap, zlib.crc32, None),
         }, d, args.repeat)
         t_save, t_save_sync, t_mcap = best["save"], best["save_sync"], best["mcap"]
         t_mcap_nosync, t_mcap_zlib = best["mcap_nosync"], best["mcap_zlib"]
+        t_other, t_other_nosync = best["mcap_other"], best["mcap_other_nosync"]
+        other = f"{args.compare_chunk_size / (1 << 20):g} MiB chunks"
         rows += [
             ("np.save (page cache)", "array", mb / t_save, 1.0, ""),
             ("np.save + fsync", "array", mb / t_save_sync, t_save / t_save_sync, ""),
-            ("MCAP write (atomic, fsync)", "array", mb / t_mcap, t_save / t_mcap,
-             f"{t_save_sync / t_mcap:.2f} x np.save + fsync"),
-            ("MCAP write, fsync off", "array", mb / t_mcap_nosync, t_save / t_mcap_nosync, ""),
+            ("MCAP write (atomic, fsync), 1 MiB chunks", "array", mb / t_mcap, t_save / t_mcap,
+             f"{t_save_sync / t_mcap:.2f} x np.save + fsync; {t_other / t_mcap:.3f} x the "
+             f"throughput with {other}"),
+            (f"MCAP write (atomic, fsync), {other}", "array", mb / t_other, t_save / t_other,
+             ""),
+            ("MCAP write, fsync off, 1 MiB chunks", "array", mb / t_mcap_nosync,
+             t_save / t_mcap_nosync, f"{t_other_nosync / t_mcap_nosync:.3f} x the throughput "
+             f"with {other}"),
+            (f"MCAP write, fsync off, {other}", "array", mb / t_other_nosync,
+             t_save / t_other_nosync, ""),
             ("MCAP write, fsync off, stdlib zlib CRC", "array", mb / t_mcap_zlib,
              t_save / t_mcap_zlib, ""),
         ]
