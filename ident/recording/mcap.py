@@ -48,9 +48,11 @@ from ident.recording.profile import RecordingError, TruncatedRecordingError
 _crc32_combine: Callable[[int, int, int], int] | None
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
     from zlib_ng.zlib_ng import crc32 as _crc32
-    from zlib_ng.zlib_ng import crc32_combine as _crc32_combine
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
+try:  # CRC(a + b) from CRC(a), CRC(b) and len(b); the stdlib's zlib module does not offer it
+    from zlib_ng.zlib_ng import crc32_combine as _crc32_combine
+except ImportError:  # pragma: no cover - depends on the environment
     _crc32_combine = None
 
 __all__ = ["MAGIC", "McapFileWriter"]
