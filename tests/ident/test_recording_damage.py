@@ -149,6 +149,11 @@ def test_info_verify_fails_on_a_flipped_byte_and_passes_on_the_original(shipped,
     assert "CRC-32 not checked" in capsys.readouterr().out
     with Recording(src) as rec, pytest.raises(RecordingError, match="block 3 of group 'run1'"):
         rec.read_time()
+    # a rewrite that adds results refuses the damage instead of carrying it on
+    with pytest.raises(RecordingError, match=rf"is damaged: chunk at byte "
+                       rf"{chunks[3].chunk_start_offset} fails its CRC check.*piezo repair"):
+        add_to_recording(src, output=tmp_path / "more.mcap")
+    assert not (tmp_path / "more.mcap").exists() and partial_files(tmp_path / "more.mcap") == ()
 
 
 @pytest.mark.parametrize(("where", "lost"), [
