@@ -29,6 +29,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,17 +44,19 @@ TABLE6_OMEGA = (375.98, 2330.2, 6535.8, 12919.0, 20753.0)  # rad/s, Table 6, no 
 TABLE6_ZETA = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)
 SOURCE_DATE_EPOCH = 1797120000  # 2026-12-13T00:00:00Z
 ACCELEROMETERS = tuple(f"acc{i}" for i in range(1, 8))
-TEST = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
-        "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
+TEST: dict[str, Any] = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
+                         "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
 
 
 def truth_model(description: Path = HERE / "as_built_beam.toml"):
     """The calibrated as-built model with the accelerometer recovery rows."""
     as_built = build_model(load_description(description), reduction="guyan")
     truth = calibrate_modes(
-        as_built, TABLE6_OMEGA, TABLE6_ZETA,
+        as_built, np.asarray(TABLE6_OMEGA), np.asarray(TABLE6_ZETA),
         note="as-built beam (patch mass and stiffness, accelerometers) calibrated to Table 6",
     )
+    if truth.recovery is None or truth.recovery_labels is None:
+        raise RuntimeError("the as-built model has no recovery matrix for the accelerometers")
     rows = [truth.recovery_labels.index(a) for a in ACCELEROMETERS]
     return truth.replace(recovery=truth.recovery[rows], recovery_labels=ACCELEROMETERS,
                          units={**truth.units, "z": "m"})
