@@ -15,7 +15,9 @@
    the two piezo actuators (on for the first quarter of each frame, 10 ms raised-cosine edges,
    then off), 6 frames of 2 s at 8192 Hz, responses of the two piezo sensors and
    the seven accelerometers' velocities, 40 dB SNR on every channel, anti-alias filter, 24-bit
-   ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it).
+   ADC; written as ``paper_beam_test.mcap`` (float32 samples; the truth's modes are not in it),
+   in chunks of at most 1 MiB (one block each), so that a cut or a damaged byte loses at most
+   one block (docs/recording-profile.md).
 
 The same seed gives the same files, bit for bit (the recording's creation time is fixed to the
 data set's date through ``SOURCE_DATE_EPOCH``).
@@ -27,12 +29,14 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ident.fe.beam import build_model
 from ident.fe.calibration import calibrate_modes
 from ident.fe.description import load_description
+from ident.recording.reader import Recording
 from ident.virtual_test import simulate_test
 
 HERE = Path(__file__).resolve().parent
@@ -40,17 +44,19 @@ TABLE6_OMEGA = (375.98, 2330.2, 6535.8, 12919.0, 20753.0)  # rad/s, Table 6, no 
 TABLE6_ZETA = (0.0178, 0.0041, 0.0038, 0.0022, 0.0023)
 SOURCE_DATE_EPOCH = 1797120000  # 2026-12-13T00:00:00Z
 ACCELEROMETERS = tuple(f"acc{i}" for i in range(1, 8))
-TEST = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
-        "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
+TEST: dict[str, Any] = {"excitation": "burst", "fs": 8192.0, "frame_length": 2.0, "n_averages": 6,
+                         "band": (5.0, 3900.0), "burst_fraction": 0.25, "adc_bits": 24}
 
 
 def truth_model(description: Path = HERE / "as_built_beam.toml"):
     """The calibrated as-built model with the accelerometer recovery rows."""
     as_built = build_model(load_description(description), reduction="guyan")
     truth = calibrate_modes(
-        as_built, TABLE6_OMEGA, TABLE6_ZETA,
+        as_built, np.asarray(TABLE6_OMEGA), np.asarray(TABLE6_ZETA),
         note="as-built beam (patch mass and stiffness, accelerometers) calibrated to Table 6",
     )
+    if truth.recovery is None or truth.recovery_labels is None:
+        raise RuntimeError("the as-built model has no recovery matrix for the accelerometers")
     rows = [truth.recovery_labels.index(a) for a in ACCELEROMETERS]
     return truth.replace(recovery=truth.recovery[rows], recovery_labels=ACCELEROMETERS,
                          units={**truth.units, "z": "m"})
@@ -71,9 +77,13 @@ def main(argv=None) -> int:
                         structure="Hanagud, Obal & Calise (1992) test beam, virtual as-built",
                         operator="data/recording/generate.py", date="2026-12-13", **TEST)
     path = sim.write(args.out / "paper_beam_test.mcap", dtype="float32", include_truth=False)
+    with Recording(path) as rec:
+        if rec.verify_chunks():
+            raise RuntimeError(f"{path} fails its own CRC checks")
+        chunks = rec.chunk_count
     lam = np.sort_complex(sim.truth.lam)
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB) and truth_model.npz; "
-          f"truth f [Hz]: {np.round(np.abs(lam) / (2 * np.pi), 3).tolist()}")
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, {chunks} chunks) and "
+          f"truth_model.npz; truth f [Hz]: {np.round(np.abs(lam) / (2 * np.pi), 3).tolist()}")
     return 0
 
 

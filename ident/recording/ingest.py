@@ -27,7 +27,7 @@ from ident.foundation.validation import check_choice
 from ident.recording.daqcsv import iter_csv, read_csv_header
 from ident.recording.setup import ChannelInfo, TestSetup
 from ident.recording.uff import UFFFile, read_uff
-from ident.recording.writer import RecordingWriter
+from ident.recording.writer import TIME_DTYPES, RecordingWriter
 
 __all__ = ["FORMATS", "detect_format", "ingest", "load_channel_map"]
 
@@ -187,7 +187,7 @@ def ingest(
         units, a channel map that does not match, a setup date not in ISO 8601), named with
         the file; no output is written.
     """
-    check_choice(dtype, "dtype", ("float32", "float64"))
+    check_choice(dtype, "dtype", TIME_DTYPES)
     _check_date((setup or {}).get("date"))
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]

@@ -1,10 +1,14 @@
 """The MCAP container at the byte level: records, chunks with their CRC-32, summary and footer.
 
-:class:`McapFileWriter` writes uncompressed chunks whose CRC-32 runs on a worker thread beside
-the writes (:class:`_RunningCrc`), then the summary and footer; the reader and repair check the
-footer and the summary CRC (:func:`_check_structure`), and repair scans the data section record
-by record (:func:`_scan`) and checks attachments (:func:`_read_attachment`). Every CRC-32 is
-``_crc32`` of this module, looked up when called (a benchmark swaps it for zlib's).
+:class:`McapFileWriter` writes uncompressed chunks of at most ``chunk_size`` bytes of messages
+(or one larger message), whose CRC-32 runs on a worker thread beside the writes
+(:class:`_RunningCrc`, which also keeps a CRC-32 of each message's data on request), then the
+summary and footer. The reader and repair check the footer and the summary CRC
+(:func:`_check_structure`) and the chunks (:func:`_chunk_header`, :func:`_chunk_crc`); repair
+walks the data section record by record and splits a damaged chunk into its whole message
+records (:func:`_split_messages`); attachments are checked by :func:`_read_attachment`. Every
+CRC-32 is ``_crc32`` of this module, looked up when called (a benchmark swaps it for zlib's, and
+``_crc32_combine`` for None).
 
 References
 ----------
@@ -16,10 +20,10 @@ from __future__ import annotations
 import hashlib
 import io
 import struct
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Any, NamedTuple, Protocol
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -41,16 +45,22 @@ from mcap.records import (
 from ident.foundation.errors import InputError
 from ident.recording.profile import RecordingError, TruncatedRecordingError
 
+_crc32_combine: Callable[[int, int, int], int] | None
 try:  # a vectorized CRC-32 (same polynomial and values as zlib's, about 5x faster) if installed
     from zlib_ng.zlib_ng import crc32 as _crc32
 except ImportError:  # pragma: no cover - depends on the environment
     from zlib import crc32 as _crc32
+try:  # CRC(a + b) from CRC(a), CRC(b) and len(b); the stdlib's zlib module does not offer it
+    from zlib_ng.zlib_ng import crc32_combine as _crc32_combine
+except ImportError:  # pragma: no cover - depends on the environment
+    _crc32_combine = None
 
 __all__ = ["MAGIC", "McapFileWriter"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _CHUNK_HEADER = struct.Struct("<BQQQQIIQ")  # opcode, length, start, end, size, crc, len(""), len
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
+_CHUNK_PLACEHOLDER = bytes(_CHUNK_HEADER.size)  # the header of a chunk still being written
 
 
 def _record(record) -> bytes:
@@ -65,7 +75,10 @@ class _RunningCrc:
     The CRC and numpy's reductions release the GIL on large buffers, so checksumming and
     checking a block overlap the write of the next one. Buffers handed to :meth:`add` and
     :meth:`run` must stay unchanged until :meth:`wait`, which also raises the first error of
-    the queued work.
+    the queued work. :meth:`add_message` also appends the CRC-32 of the message's data to a
+    list (the time blocks' own checks); the chunk's CRC is then combined from it
+    (``crc32_combine``: one pass over the data) where zlib-ng provides that. :meth:`cut` ends a
+    chunk without waiting: its future gives the chunk's CRC once the worker gets there.
     """
 
     def __init__(self) -> None:
@@ -77,8 +90,31 @@ class _RunningCrc:
         for piece in pieces:
             self.value = _crc32(piece, self.value)
 
+    def _update_message(self, head, data, crcs: list[int]) -> None:
+        value = _crc32(head, self.value)
+        own = _crc32(data)
+        crcs.append(own)
+        combine = _crc32_combine
+        # CRC(head + data) from CRC(head) and CRC(data) without a second pass over the data
+        self.value = combine(value, own, len(data)) if combine else _crc32(data, value)
+
+    def _take(self) -> int:
+        value, self.value = self.value, 0
+        return value
+
     def add(self, *pieces) -> None:
         self._pending.append(self._pool.submit(self._update, pieces))
+
+    def cut(self) -> Future[int]:
+        """Queue the end of a chunk: the future's result is the CRC-32 of what was added since
+        the previous cut."""
+        fut = self._pool.submit(self._take)
+        self._pending.append(fut)
+        return fut
+
+    def add_message(self, head, data, crcs: list[int]) -> None:
+        """Queue a message record, appending the CRC-32 of ``data`` to ``crcs``."""
+        self._pending.append(self._pool.submit(self._update_message, head, data, crcs))
 
     def run(self, fn: Callable[..., None], *args: Any) -> None:
         """Queue ``fn(*args)`` behind the checksums (its exception comes out of wait)."""
@@ -121,10 +157,14 @@ class McapFileWriter:
     path : pathlib.Path
         The file's name in messages.
     chunk_size : int, keyword-only
-        Target size [bytes] of the chunks (uncompressed).
+        Largest size [bytes] of the messages of a chunk: a new chunk starts before a message
+        that would take the current one past it, so a chunk holds at most ``chunk_size`` bytes
+        of messages, or one larger message.
     """
 
     def __init__(self, fh: IO[bytes], path: Path, *, chunk_size: int) -> None:
+        if chunk_size <= 0:
+            raise InputError(f"chunk_size must be a positive number of bytes, got {chunk_size}")
         self.path = path
         self._fh = fh
         self._chunk_size = chunk_size
@@ -139,13 +179,22 @@ class McapFileWriter:
             metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
             channel_message_counts={},
         )
+        self._pos = fh.tell()
         self._chunk: dict[str, Any] | None = None
+        # closed chunks whose header waits for its CRC: (offset, header without the CRC, CRC)
+        self._unpatched: list[tuple[int, tuple[int, ...], Future[int]]] = []
         self._crc = _RunningCrc()
         self._failed: BaseException | None = None
 
+    def _put(self, data) -> None:
+        """Write at the end of the file (its position kept here: ``tell`` costs a system call
+        on a buffered file)."""
+        self._fh.write(data)
+        self._pos += len(data)
+
     def _header(self, profile: str, library: str) -> None:
-        self._fh.write(MAGIC)
-        self._fh.write(_record(Header(profile=profile, library=library)))
+        self._put(MAGIC)
+        self._put(_record(Header(profile=profile, library=library)))
 
     def _fail(self, exc: BaseException) -> None:
         """Remember an error of a write: the recording can only be discarded from now on."""
@@ -167,7 +216,7 @@ class McapFileWriter:
         schema = Schema(id=sid, name=name, encoding=encoding, data=data)
         self._schemas[sid] = schema
         self._close_chunk()
-        self._fh.write(_record(schema))
+        self._put(_record(schema))
         self._stats.schema_count += 1
         return sid
 
@@ -180,29 +229,29 @@ class McapFileWriter:
         self._channels[cid] = ch
         self._topics[topic] = cid
         self._close_chunk()
-        self._fh.write(_record(ch))
+        self._put(_record(ch))
         self._stats.channel_count += 1
         return cid
 
     def _metadata(self, name: str, data: Mapping[str, str]) -> None:
         self._close_chunk()
-        offset = self._fh.tell()
+        offset = self._pos
         rec = _record(Metadata(name=name, metadata=dict(data)))
-        self._fh.write(rec)
+        self._put(rec)
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
         self._stats.metadata_count += 1
 
     def _attachment(self, name: str, media_type: str, size: int, src: _Readable) -> str:
         """Write an attachment record streamed from ``src``; returns the SHA-256 of its data."""
         self._close_chunk()
-        offset = self._fh.tell()
+        offset = self._pos
         nb, mb = name.encode(), media_type.encode()
         # fields after opcode and length: log, create, name, media type, data length, data, crc
         length = 8 + 8 + 4 + len(nb) + 4 + len(mb) + 8 + size + 4
         head = struct.pack("<QQI", 0, 0, len(nb)) + nb + struct.pack("<I", len(mb)) + mb
         head += struct.pack("<Q", size)
-        self._fh.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
-        self._fh.write(head)
+        self._put(struct.pack("<BQ", Opcode.ATTACHMENT, length))
+        self._put(head)
         crc = _crc32(head)
         sha = hashlib.sha256()
         copied = 0
@@ -210,12 +259,12 @@ class McapFileWriter:
             copied += len(block)
             if copied > size:
                 break
-            self._fh.write(block)
+            self._put(block)
             crc = _crc32(block, crc)
             sha.update(block)
         if copied != size:
             raise RecordingError(f"attachment {name!r} changed size while being copied")
-        self._fh.write(struct.pack("<I", crc))
+        self._put(struct.pack("<I", crc))
         self._attachment_indexes.append(AttachmentIndex(
             offset=offset, length=9 + length, log_time=0, create_time=0, data_size=size,
             name=name, media_type=media_type,
@@ -223,24 +272,34 @@ class McapFileWriter:
         self._stats.attachment_count += 1
         return sha.hexdigest()
 
-    def _message(self, channel_id: int, log_time: int, sequence: int, data) -> None:
+    def _message(self, channel_id: int, log_time: int, sequence: int, data,
+                 crcs: list[int] | None = None) -> None:
+        """Write a message into the open chunk; with ``crcs``, append its data's CRC-32 there.
+
+        A chunk is closed before a message that would take it past ``chunk_size`` bytes, so a
+        damaged chunk loses at most ``chunk_size`` bytes of messages (or one larger message).
+        """
         if sequence >= 1 << 32:
             raise RecordingError("too many blocks in one time group (sequence overflow)")
+        n = len(data)
+        if self._chunk is not None and self._chunk["size"] + _MESSAGE_HEADER.size + n > \
+                self._chunk_size:
+            self._close_chunk()
         if self._chunk is None:
-            start = self._fh.tell()
-            self._fh.write(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
+            start = self._pos
+            self._put(b"\0" * _CHUNK_HEADER.size)  # placeholder, patched on close
             self._chunk = {"start": start, "size": 0, "t0": log_time, "t1": log_time,
                            "index": {}}
-            self._crc_wait()
-            self._crc.value = 0
         c = self._chunk
-        n = len(data)
         head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
                                     log_time, log_time)
         c["index"].setdefault(channel_id, []).append((log_time, c["size"]))
-        self._crc.add(head, data)
-        self._fh.write(head)
-        self._fh.write(data)
+        if crcs is None:
+            self._crc.add(head, data)
+        else:
+            self._crc.add_message(head, data, crcs)
+        self._put(head)
+        self._put(data)
         c["size"] += len(head) + n
         c["t0"] = min(c["t0"], log_time)
         c["t1"] = max(c["t1"], log_time)
@@ -255,34 +314,56 @@ class McapFileWriter:
             self._close_chunk()
 
     def _close_chunk(self) -> None:
+        """End the open chunk: its message indexes and chunk index now; its header (which
+        holds its CRC) once the worker has computed that, so the CRC of its last block overlaps
+        the write of the next one (:meth:`_patch_headers`)."""
         c = self._chunk
         if c is None:
             return
         self._chunk = None
-        end = self._fh.tell()
-        self._fh.seek(c["start"])
-        self._fh.write(_CHUNK_HEADER.pack(
+        end = self._pos
+        self._unpatched.append((c["start"], (
             Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
-            self._crc_wait(), 0, c["size"],
-        ))
-        self._fh.seek(end)
+        ), self._crc.cut()))
+        self._patch_headers(wait=len(self._unpatched) > 2)
         index_start = end
         offsets = {}
         for cid, recs in c["index"].items():
-            offsets[cid] = self._fh.tell()
-            self._fh.write(_record(MessageIndex(channel_id=cid, records=recs)))
+            offsets[cid] = self._pos
+            self._put(_record(MessageIndex(channel_id=cid, records=recs)))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=c["t0"], message_end_time=c["t1"], chunk_start_offset=c["start"],
             chunk_length=end - c["start"], message_index_offsets=offsets,
-            message_index_length=self._fh.tell() - index_start, compression="",
+            message_index_length=self._pos - index_start, compression="",
             compressed_size=c["size"], uncompressed_size=c["size"],
         ))
         self._stats.chunk_count += 1
 
+    def _patch_headers(self, *, wait: bool) -> None:
+        """Write the headers of closed chunks whose CRC is known (all of them with ``wait``);
+        until then a chunk's header is the placeholder (zeros) that repair recognises."""
+        if not any(wait or f.done() for _, _, f in self._unpatched):
+            return
+        keep = []
+        for start, fields, fut in self._unpatched:
+            if not (wait or fut.done()):
+                keep.append((start, fields, fut))
+                continue
+            try:
+                crc = fut.result()
+            except BaseException as exc:
+                self._fail(exc)
+                raise
+            self._fh.seek(start)
+            self._fh.write(_CHUNK_HEADER.pack(*fields, crc, 0, fields[4]))
+        self._unpatched = keep
+        self._fh.seek(self._pos)
+
     def _finish(self) -> None:
         self._close_chunk()
-        self._fh.write(_record(DataEnd(data_section_crc=0)))
-        summary_start = self._fh.tell()
+        self._patch_headers(wait=True)
+        self._put(_record(DataEnd(data_section_crc=0)))
+        summary_start = self._pos
         groups: list[tuple[int, list]] = [
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),
@@ -306,10 +387,10 @@ class McapFileWriter:
             summary += _record(o)
         crc = _crc32(summary)
         crc = _crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
-        self._fh.write(summary)
-        self._fh.write(_record(Footer(summary_start=summary_start,
+        self._put(summary)
+        self._put(_record(Footer(summary_start=summary_start,
                                       summary_offset_start=offset_start, summary_crc=crc)))
-        self._fh.write(MAGIC)
+        self._put(MAGIC)
 
 
 def _check_structure(fh: IO[bytes], path: Path) -> None:
@@ -346,40 +427,124 @@ def _check_structure(fh: IO[bytes], path: Path) -> None:
             raise RecordingError(f"{path} is corrupt: the summary section fails its CRC check")
 
 
-def _scan(fh: IO[bytes], size: int) -> Iterator[tuple[int, int, int]]:
-    """Yield ``(offset, opcode, length)`` of each complete data-section record."""
-    pos = 8
-    while pos + 9 <= size:
-        fh.seek(pos)
-        opcode, length = struct.unpack("<BQ", fh.read(9))
-        if pos + 9 + length > size or opcode == 0 or opcode > 0x0F:
-            return
-        yield pos, opcode, length
-        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
-            return
-        pos += 9 + length
+class _ChunkHeader(NamedTuple):
+    """The fields of an uncompressed chunk record before its messages."""
+
+    length: int  # of the record after opcode and length
+    start: int  # message start time [ns]
+    end: int  # message end time [ns]
+    size: int  # bytes of message records (uncompressed size)
+    crc: int  # CRC-32 of the message records (0: not computed)
+    records: int  # bytes of message records as stored
 
 
-def _read_attachment(fh: IO[bytes]) -> tuple[str, str, int]:
-    """Check the attachment record whose body starts at the position of ``fh`` (CRC-32).
+def _chunk_header(raw: bytes) -> _ChunkHeader | None:
+    """The header of the uncompressed chunk record that starts ``raw``, or None if it is not one
+    (another record, a compressed chunk, inconsistent sizes, or the writer's placeholder)."""
+    if len(raw) < _CHUNK_HEADER.size:
+        return None
+    opcode, length, start, end, size, crc, clen, records = _CHUNK_HEADER.unpack_from(raw)
+    if opcode != Opcode.CHUNK or clen != 0 or records != size or \
+            length != _CHUNK_HEADER.size - 9 + records:
+        return None
+    return _ChunkHeader(length, start, end, size, crc, records)
+
+
+def _chunk_crc(fh: IO[bytes], offset: int, length: int) -> tuple[_ChunkHeader | None, bool]:
+    """Read the chunk record at ``offset`` (``length`` bytes after opcode and length, as the
+    chunk index says) in pieces; returns its header (None if damaged) and whether its CRC-32
+    matches (a CRC of 0 is "not computed" and matches)."""
+    fh.seek(offset)
+    head = _chunk_header(fh.read(_CHUNK_HEADER.size))
+    if head is None or head.length != length:
+        return None, False
+    crc, left = 0, head.records
+    while left:
+        block = fh.read(min(1 << 20, left))
+        if not block:
+            return head, False
+        crc = _crc32(block, crc)
+        left -= len(block)
+    return head, head.crc in (0, crc)
+
+
+class _MessageRecord(NamedTuple):
+    """A message record found inside a chunk."""
+
+    offset: int  # in the chunk's message records
+    channel_id: int
+    sequence: int
+    log_time: int
+    data: memoryview
+
+
+def _split_messages(records: bytes) -> tuple[list[_MessageRecord], int]:
+    """The whole message records at the start of a chunk's ``records``, up to the first that is
+    not one (another opcode, a length past the end); returns them and the bytes they cover."""
+    view = memoryview(records)
+    out: list[_MessageRecord] = []
+    pos = 0
+    while pos + _MESSAGE_HEADER.size <= len(records):
+        opcode, length, channel_id, sequence, log_time, _ = _MESSAGE_HEADER.unpack_from(records,
+                                                                                        pos)
+        end = pos + 9 + length
+        if opcode != Opcode.MESSAGE or length < _MESSAGE_HEADER.size - 9 or end > len(records):
+            break
+        out.append(_MessageRecord(pos, channel_id, sequence, log_time,
+                                  view[pos + _MESSAGE_HEADER.size:end]))
+        pos = end
+    return out, pos
+
+
+def _read_attachment(fh: IO[bytes], length: int) -> tuple[str, str, int]:
+    """Check the attachment record whose body (``length`` bytes) starts at the position of
+    ``fh``: its fields must fill the record exactly and its CRC-32 must match.
 
     Returns ``(name, media_type, size)``, with ``fh`` at the first byte of the data.
+
+    Raises
+    ------
+    RecordingError
+        The record's fields do not add up to its length, it is cut short, or its CRC fails.
     """
-    head = fh.read(16)
-    raw_name = fh.read(struct.unpack("<I", fh.read(4))[0])
-    raw_media = fh.read(struct.unpack("<I", fh.read(4))[0])
-    size = struct.unpack("<Q", fh.read(8))[0]
+    start = fh.tell()
+    head = fh.read(20)
+    if len(head) < 20:
+        raise RecordingError("an attachment record is cut short")
+    n_name = struct.unpack_from("<I", head, 16)[0]
+    if 20 + n_name + 4 + 8 + 4 > length:
+        raise RecordingError("an attachment record's name runs past its end")
+    raw_name = fh.read(n_name)
+    raw_n_media = fh.read(4)
+    n_media = struct.unpack("<I", raw_n_media)[0] if len(raw_n_media) == 4 else length
+    if 20 + n_name + 4 + n_media + 8 + 4 > length:
+        raise RecordingError("an attachment record's media type runs past its end")
+    raw_media = fh.read(n_media)
+    raw_size = fh.read(8)
+    if len(raw_size) < 8:
+        raise RecordingError("an attachment record is cut short")
+    size = struct.unpack("<Q", raw_size)[0]
+    name = raw_name.decode(errors="replace")
+    if 20 + n_name + 4 + n_media + 8 + size + 4 != length:
+        raise RecordingError(f"attachment {name!r}: its data size does not fit its record")
     data_pos = fh.tell()
-    crc = _crc32(head + struct.pack("<I", len(raw_name)) + raw_name
-                     + struct.pack("<I", len(raw_media)) + raw_media + struct.pack("<Q", size))
+    crc = _crc32(head + raw_name + raw_n_media + raw_media + raw_size)
     left = size
     while left:
         block = fh.read(min(1 << 20, left))
+        if not block:  # the file ends inside the data: never loop on an empty read
+            raise RecordingError(f"attachment {name!r} is cut short")
         crc = _crc32(block, crc)
         left -= len(block)
-    stored = struct.unpack("<I", fh.read(4))[0]
-    name = raw_name.decode()
+    tail = fh.read(4)
+    if len(tail) < 4:
+        raise RecordingError(f"attachment {name!r} is cut short")
+    stored = struct.unpack("<I", tail)[0]
     if stored and stored != crc:
         raise RecordingError(f"attachment {name!r} fails its CRC check")
+    try:
+        decoded = (raw_name.decode(), raw_media.decode())
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"attachment at byte {start - 9} has an unreadable name") from exc
     fh.seek(data_pos)
-    return name, raw_media.decode(), size
+    return decoded[0], decoded[1], size

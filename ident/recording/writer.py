@@ -15,6 +15,7 @@ import math
 import mimetypes
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -22,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ident.foundation.atomic import atomic_output
+from ident.foundation.atomic import atomic_output, partial_files
 from ident.foundation.errors import InputError
 from ident.foundation.provenance import package_version
 from ident.foundation.validation import check_choice
@@ -34,6 +35,7 @@ from ident.recording.profile import (
     PROFILE,
     PROFILE_VERSION,
     RAW_ENCODING,
+    LeftoverRecordingWarning,
     RecordingError,
     _block_log_time,
     _descriptor,
@@ -44,9 +46,11 @@ from ident.recording.profile import (
 )
 from ident.recording.setup import TestSetup
 
-__all__ = ["TIME_DTYPES", "RecordingWriter", "TimeGroupWriter"]
+__all__ = ["CHUNK_SIZE", "TIME_DTYPES", "RecordingWriter", "TimeGroupWriter"]
 
 TIME_DTYPES = ("float32", "float64")
+#: Default largest size [bytes] of the messages of a chunk: what one damaged chunk can lose.
+CHUNK_SIZE = 1 << 20
 
 
 class TimeGroupWriter:
@@ -88,6 +92,7 @@ class TimeGroupWriter:
         self._buf = np.empty((block_length, nch), dtype=self.dtype)
         self._fill = 0
         self._block = 0
+        self._crcs: list[int] = []  # CRC-32 of each block's data, filled on the worker thread
         self._short = False
         self.n_samples = 0
         self._closed = False
@@ -174,10 +179,11 @@ class TimeGroupWriter:
         else:
             log_time = _block_log_time(self._owner.log_time_offset_ns, self.t0, self.fs,
                                        self._block * self.block_length)
-        self._owner._message(self._channel_id, log_time, self._block, block.data.cast("B"))
+        self._owner._message(self._channel_id, log_time, self._block, block.data.cast("B"),
+                             self._crcs)
         self._block += 1
 
-    def _emit_raw(self, sequence: int, data: bytes) -> None:
+    def _emit_raw(self, sequence: int, data: bytes | memoryview) -> None:
         """Re-emit a stored block (repair and copy): ``sequence`` must be the next block."""
         row = self.dtype.itemsize * len(self.channels)
         n, rest = divmod(len(data), row)
@@ -190,17 +196,19 @@ class TimeGroupWriter:
         self.n_samples += n
 
     def close(self) -> None:
-        """Write the last (partial) block and the group's summary record."""
+        """Write the last (partial) block and the group's summary record (with the CRC-32 of
+        every block, by which repair keeps the intact blocks of a damaged chunk)."""
         if self._closed:
             return
         if self._fill:
             self._emit(self._buf[:self._fill].copy())
             self._fill = 0
-            self._owner._crc_wait()
+        self._owner._crc_wait()  # every block's CRC is in self._crcs
         if self._preview is not None:
             self._preview.close()
         self._owner._metadata("piezo.group", {
             "name": self.name, "n_samples": str(self.n_samples), "n_blocks": str(self._block),
+            "block_crc32": ",".join(f"{c:08x}" for c in self._crcs),
         })
         self._closed = True
 
@@ -250,6 +258,20 @@ def _creation_time() -> str:
     return when.isoformat(timespec="seconds")
 
 
+def _report_leftovers(path: Path) -> None:
+    """Warn about the temporary files of killed writes of ``path`` (kept, for repair)."""
+    for p in partial_files(path):
+        if p.running:
+            continue  # another write in progress
+        fixed = path.with_name(f"{path.stem}.recovered{path.suffix}")
+        warnings.warn(
+            f"{p.path} ({p.size / 1e6:.1f} MB) is the temporary file of a write of {path.name} "
+            f"that was killed (process {p.pid} is gone); 'piezo repair {p.path} -o {fixed}' "
+            "recovers its complete blocks; delete it afterwards",
+            LeftoverRecordingWarning, stacklevel=3,
+        )
+
+
 class RecordingWriter(McapFileWriter):
     """Write a recording (streaming, atomic: a temporary file renamed over ``path`` on close).
 
@@ -267,7 +289,14 @@ class RecordingWriter(McapFileWriter):
     provenance : mapping, optional, keyword-only
         JSON-serializable record of how the recording was made.
     chunk_size : int, keyword-only
-        Target size [bytes] of the MCAP chunks (uncompressed).
+        Largest size [bytes] of the messages of an MCAP chunk (uncompressed; a larger block
+        gets a chunk of its own): what a cut or a damaged byte can lose at most.
+    report_leftovers : bool, keyword-only
+        Warn (:class:`~ident.recording.profile.LeftoverRecordingWarning`) about each temporary
+        file ``.NAME.partial-<pid>-<random>`` of an earlier write of ``path`` whose process was
+        killed, naming the ``piezo repair`` command that recovers its blocks. Such files are
+        never removed automatically (a recording streamed from an acquisition may exist
+        nowhere else).
 
     Examples
     --------
@@ -293,19 +322,25 @@ class RecordingWriter(McapFileWriter):
         *,
         log_time_offset_ns: int = 0,
         provenance: Mapping[str, Any] | None = None,
-        chunk_size: int = 4 * 1024 * 1024,
+        chunk_size: int = CHUNK_SIZE,
+        report_leftovers: bool = True,
     ) -> None:
         if not isinstance(setup, TestSetup):
             raise TypeError(f"setup must be a TestSetup, got {type(setup).__name__}")
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size <= 0:
+            raise InputError(f"chunk_size must be a positive number of bytes, got {chunk_size!r}")
         self.path = Path(path)
         self.setup = setup
         self.log_time_offset_ns = int(log_time_offset_ns)
         if self.log_time_offset_ns < 0:
             raise InputError(f"log_time_offset_ns must be >= 0, got {log_time_offset_ns}")
-        chunk_size = int(chunk_size)
+        if report_leftovers:
+            _report_leftovers(self.path)
         self._stack = contextlib.ExitStack()
-        super().__init__(self._stack.enter_context(atomic_output(self.path, "wb")), self.path,
-                         chunk_size=chunk_size)
+        super().__init__(
+            self._stack.enter_context(atomic_output(self.path, "wb", leftovers="keep")),
+            self.path, chunk_size=chunk_size,
+        )
         self._stack.callback(self._crc.shutdown)
         self._groups: dict[str, TimeGroupWriter] = {}
         self._done = False
@@ -484,10 +519,14 @@ class RecordingWriter(McapFileWriter):
             )
 
     def _attachment(self, name: str, media_type: str, size: int, src: _Readable,
-                    role: str = "original") -> str:
-        """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record."""
+                    role: str = "original", record: Mapping[str, str] | None = None) -> str:
+        """Attach ``src`` and name it, with its SHA-256, in a ``piezo.original`` record.
+
+        A copy passes the source's ``record`` (kept as it is, with its role); the caller then
+        compares its ``sha256`` with the returned digest of the bytes copied.
+        """
         digest = super()._attachment(name, media_type, size, src)
-        self._metadata("piezo.original", {
+        self._metadata("piezo.original", dict(record) if record is not None else {
             "name": name, "sha256": digest, "size": str(size), "media_type": media_type,
             "role": role,
         })

@@ -39,7 +39,7 @@ def test_reproduce_writes_tables_and_figures(tmp_path, capsys):
     assert diffs.shape[1] == 4 and (diffs.abs() < 0.01).all().all()
     printed = capsys.readouterr().out
     assert "table4" in printed and "wrote" in printed
-    assert not any(p.name.endswith(".tmp") for p in out.iterdir())
+    assert not any(p.name.startswith(".") for p in out.iterdir())  # no temporary file left
 
 
 def test_python_dash_m_design_runs():

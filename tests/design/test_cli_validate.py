@@ -115,7 +115,7 @@ def test_true_model_passes_and_every_file_is_written(files, tmp_path, capsys):
     assert record["whiteness"]["p_value"] == pytest.approx(row["p-value [-]"], rel=1e-9)
     assert record["skip [samples]"] == 2 * 10  # 2 n, n = 10 states
     assert set(record["files"]) == ALL_FILES
-    assert not any(p.name.endswith(".tmp") for p in out.iterdir())
+    assert not any(p.name.startswith(".") for p in out.iterdir())  # no temporary file left
 
 
 def test_model_with_one_frequency_5_percent_off_fails(files, tmp_path, capsys):
