@@ -407,6 +407,11 @@ def simulate_test(
     N = 2 * round(frame_length * fs / 2)
     if N < 16:
         raise InputError(f"frame_length {frame_length} s at fs {fs} Hz gives only {N} samples")
+    if snr_db is not None and not math.isfinite(snr_db):
+        raise InputError(f"snr_db must be a finite number of dB, got {snr_db!r}")
+    if adc_bits is not None and (isinstance(adc_bits, bool) or not 1 <= int(adc_bits) <= 64):
+        raise InputError(f"adc_bits must be a whole number of bits from 1 to 64, got "
+                         f"{adc_bits!r}")
     if int(n_averages) < 1:
         raise InputError(f"n_averages must be >= 1, got {n_averages}")
     n_avg = int(n_averages)

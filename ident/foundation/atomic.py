@@ -165,6 +165,8 @@ def atomic_output(
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"cannot write {target}: folder {folder} does not exist")
+    if target.is_dir():  # refused before the work, not at the rename
+        raise InputError(f"cannot write {target}: it is a folder; name a file")
     if leftovers == "remove":
         for old in partial_files(target):
             if not old.running:

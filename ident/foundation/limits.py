@@ -61,9 +61,11 @@ def parse_bytes(text: str) -> int:
     """
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([KMGTP]?)(?:I?B)?\s*",
                      text.upper())
-    if m is None or float(m.group(1)) <= 0:
+    size = float(m.group(1)) * _UNITS[m.group(2)] if m is not None else math.nan
+    # at least one byte, and finite (1e400 parses to inf)
+    if not (math.isfinite(size) and size >= 1):
         raise InputError(f"{text!r} is not a memory size (examples: 8G, 500M, 2000000000)")
-    return int(float(m.group(1)) * _UNITS[m.group(2)])
+    return int(size)
 
 
 def max_memory() -> int:

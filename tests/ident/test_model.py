@@ -93,3 +93,15 @@ def test_atomic_write_files_removes_stale_outputs(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "run.json"]
     assert (tmp_path / "a.csv").read_bytes() == b"2"
     assert oct((tmp_path / "a.csv").stat().st_mode & 0o777) != oct(0o600)  # not mkstemp's
+
+
+def test_atomic_output_refuses_a_folder_as_target_before_writing(tmp_path):
+    # it used to write the whole temporary file, then fail at the rename naming the temp file
+    from ident.foundation.atomic import atomic_output
+    from ident.foundation.errors import InputError
+
+    (tmp_path / "out").mkdir()
+    with pytest.raises(InputError, match="it is a folder; name a file"):
+        with atomic_output(tmp_path / "out") as fh:
+            fh.write(b"never")
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]

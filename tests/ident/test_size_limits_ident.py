@@ -56,7 +56,7 @@ def test_parse_bytes(text, value):
     assert parse_bytes(text) == value
 
 
-@pytest.mark.parametrize("text", ["", "lots", "-1G", "0", "8X"])
+@pytest.mark.parametrize("text", ["", "lots", "-1G", "0", "8X", "1e400", "0.5"])  # inf, < 1 B
 def test_parse_bytes_rejects_what_is_not_a_size(text):
     with pytest.raises(InputError, match="is not a memory size"):
         parse_bytes(text)

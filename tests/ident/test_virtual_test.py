@@ -220,6 +220,14 @@ def test_structural_model_defaults_and_recording(tmp_path):
         (lambda: simulate_test(TestSystem.from_state_space(-np.eye(2), np.ones((2, 1)),
                                                            np.ones((1, 2))),
                                excitation="sine"), "excitation must be one of"),
+        # 2**2000 overflowed to an internal error; 0 bits quantized every sample to one level
+        *[(lambda bits=bits: simulate_test(
+            TestSystem.from_state_space(-np.eye(2), np.ones((2, 1)), np.ones((1, 2))),
+            adc_bits=bits), "adc_bits must be a whole number of bits from 1 to 64")
+          for bits in (0, -3, 2000)],
+        (lambda: simulate_test(TestSystem.from_state_space(-np.eye(2), np.ones((2, 1)),
+                                                           np.ones((1, 2))), snr_db=float("nan")),
+         "snr_db must be a finite number"),
     ],
 )
 def test_bad_systems_and_options(build, match):
