@@ -38,10 +38,13 @@ validation
 from ident.foundation.lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "LEFTOVERS": "ident.foundation.atomic",
+    "PartialFile": "ident.foundation.atomic",
     "atomic_output": "ident.foundation.atomic",
     "atomic_write_bytes": "ident.foundation.atomic",
     "atomic_write_files": "ident.foundation.atomic",
     "atomic_write_text": "ident.foundation.atomic",
+    "partial_files": "ident.foundation.atomic",
     "Reader": "ident.foundation.config",
     "load_toml": "ident.foundation.config",
     "InputError": "ident.foundation.errors",
