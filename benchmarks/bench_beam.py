@@ -3,7 +3,7 @@
 The paper's beam (data/beam/paper_beam.toml) without its patches, so that N equal elements
 (``max_element_length = L / N``) mesh it exactly. Per size, in one run:
 
-- ``build [s]``: :func:`ident.beam.build_fe` (mesh, vectorized element matrices, K_s, K_D);
+- ``build [s]``: :func:`ident.fe.beam.build_fe` (mesh, vectorized element matrices, K_s, K_D);
 - ``assemble sparse / dense [s]``: :meth:`BeamFE.assemble` into CSR (COO triplets summed) and
   into dense arrays (``np.add.at``);
 - ``modes sparse / dense [s]``: the first 10 modes by ``scipy.sparse.linalg.eigsh`` in

@@ -1,10 +1,12 @@
 """Benchmark: throughput of a placement sweep on the paper's beam for 1, 2 and 4 Dask workers.
 
-The same :class:`design.sweep.PlacementSweep` (patch positions and lengths of the paper's beam,
+The same :class:`design.studies.sweep.PlacementSweep` (patch positions and lengths of the paper's
+beam,
 Guyan-reduced, identified damping; one trust-region Newton design per point) runs into a fresh
 folder for each configuration:
 
-- ``threads``: the default of :func:`design.sweep.run_sweep` (Dask's threaded scheduler in this
+- ``threads``: the default of :func:`design.studies.sweep.run_sweep` (Dask's threaded scheduler in
+  this
   process) with 1, 2 and 4 threads;
 - ``processes``: a ``dask.distributed.LocalCluster`` of 1, 2 and 4 single-threaded worker
   processes on loopback, given to ``run_sweep`` by its address -- the path a real cluster takes.

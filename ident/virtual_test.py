@@ -1,6 +1,6 @@
 """A virtual modal test: a model excited and measured the way a lab does it.
 
-The test runs a linear model (a :class:`~ident.model.StructuralModel`, or state-space matrices
+The test runs a linear model (a :class:`~ident.fe.model.StructuralModel`, or state-space matrices
 ``A, B, C``) through the chain of a modal test:
 
 1. excitation at the references, frame by frame: an impact hammer (a half-sine force pulse),

@@ -119,7 +119,7 @@ def plot_innovation_autocorrelation(
     Parameters
     ----------
     whiteness : WhitenessTest
-        :attr:`design.innovations.InnovationsResult.whiteness`.
+        :attr:`design.analysis.innovations.InnovationsResult.whiteness`.
     ax : matplotlib.axes.Axes, optional, keyword-only
 
     Returns
@@ -155,7 +155,7 @@ def plot_nis(table: pd.DataFrame, nis: NISTest, *, ax: Axes | None = None) -> li
     Parameters
     ----------
     table : pandas.DataFrame
-        From :func:`design.tables.nis_blocks_table`.
+        From :func:`design.analysis.tables.nis_blocks_table`.
     nis : NISTest
         The test over all samples (its mean, interval and ``r`` are drawn and named).
     ax : matplotlib.axes.Axes, optional, keyword-only
@@ -205,7 +205,7 @@ def plot_virtual_sensing(
     Parameters
     ----------
     result : InnovationsResult
-        With the extra outputs ``z`` (:func:`design.innovations.innovations_test`, ``Z``).
+        With the extra outputs ``z`` (:func:`design.analysis.innovations.innovations_test`, ``Z``).
     measured : (N, p) array_like
         The measured outputs, in the order of ``result.z_labels``.
     output : int, keyword-only

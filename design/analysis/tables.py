@@ -1,6 +1,7 @@
 """Tables for people: gains and damping beside the paper's values, written as CSV and Markdown.
 
-Formatting only: the numbers come from :mod:`design.output_feedback` and :mod:`design.analysis`.
+Formatting only: the numbers come from :mod:`design.solvers.output_feedback` and
+:mod:`design.analysis`.
 """
 
 from __future__ import annotations
@@ -136,7 +137,7 @@ def write_table(
 
 
 def innovations_table(result: InnovationsResult) -> pd.DataFrame:
-    """The innovations test of a model (:mod:`design.innovations`) in one row.
+    """The innovations test of a model (:mod:`design.analysis.innovations`) in one row.
 
     Parameters
     ----------

@@ -3,7 +3,7 @@
 "When used as an actuator, a relatively high voltage on the order of 100-120 V rms is applied to
 the piezoceramic transducer plates" (the paper, Actuator Analysis). A design is only usable if its
 actuator voltages stay within what the amplifier delivers. :func:`actuator_limits` measures, per
-actuator, over a :class:`~design.simulation.TimeResponse`:
+actuator, over a :class:`~design.analysis.simulation.TimeResponse`:
 
 - the peak ``max_t |u(t)|`` (V), against an optional peak limit (the amplifier's output swing);
 - the rms ``sqrt(mean u^2)`` (V rms), against the rms limit (default
@@ -243,7 +243,7 @@ def scale_R_for_limits(
     Q : (n, n) array_like
     R : (m, m) array_like
     X0 : (n, n) array_like
-        As for :func:`~design.output_feedback.optimal_output_feedback`.
+        As for :func:`~design.solvers.output_feedback.optimal_output_feedback`.
     x0 : (n,) array_like
         The initial state whose response is checked (e.g. a pluck).
     duration : float, keyword-only

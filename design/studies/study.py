@@ -1,7 +1,8 @@
 """A design study: every case of a design file on one structural model.
 
 The model (identified, or a-priori) gives ``A, B, C`` (Eqs. 50-52); each case gives a gain by
-:func:`design.output_feedback.optimal_output_feedback`. The study holds the gains, the damping
+:func:`design.solvers.output_feedback.optimal_output_feedback`. The study holds the gains, the
+damping
 table (Tables 6-7 layout), time histories from a pluck (tip velocity through the model's recovery
 matrix, and the actuator inputs ``u = -G y``) and their figures. :func:`write_study` writes them.
 """

@@ -38,7 +38,7 @@ design evaluated at each point:
   input description's SHA-256); a folder holding another sweep is refused.
 - At the end (also after an interruption) the parts are gathered into ``results.csv``, one row
   per point in point order, and a figure ``figure.png`` (damping vs position for a placement
-  sweep; :mod:`design.sweep_plots`).
+  sweep; :mod:`design.studies.sweep_plots`).
 
 Floats are written in Python's shortest round-trip form (``repr``, pandas' default), so that a
 table read back is bit-identical and a float stays a float (``0.0``, not ``0``).

@@ -1,8 +1,9 @@
 """Figures of the design sweeps, spillover, actuator limits and compensator comparisons.
 
-Drawing only: the numbers come from :mod:`design.sweep`, :mod:`design.spillover`,
-:mod:`design.limits` and :mod:`design.lqg`. Every function takes ``ax=None`` (a new figure is
-made) and returns what it drew.
+Drawing only: the numbers come from :mod:`design.studies.sweep`,
+:mod:`design.compensators.spillover`, :mod:`design.compensators.limits` and
+:mod:`design.compensators.lqg`. Every function takes ``ax=None`` (a new figure is made) and
+returns what it drew.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def plot_sweep(
     Parameters
     ----------
     table : pandas.DataFrame
-        :attr:`design.sweep.SweepResult.table`.
+        :attr:`design.studies.sweep.SweepResult.table`.
     x : str
         Parameter column (e.g. ``"pair1.position [m]"``).
     y : str, keyword-only

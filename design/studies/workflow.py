@@ -1,7 +1,8 @@
 """The whole workflow: recording -> modes -> identified model -> gains -> tables and figures.
 
-:func:`run_workflow` joins :func:`ident.identification.identify` (steps 1-3) and
-:func:`design.study.design_study` (steps 4-5) and adds the paper's Table 6 beside the regenerated
+:func:`run_workflow` joins :func:`ident.update.identification.identify` (steps 1-3) and
+:func:`design.studies.study.design_study` (steps 4-5) and adds the paper's Table 6 beside the
+regenerated
 one (no control and the Q(a) gain on the identified model). :func:`write_workflow` renders every
 output in memory and only then writes the folder.
 """
@@ -81,7 +82,7 @@ def run_workflow(
     design : path-like or DesignFile, optional, keyword-only
         Design cases (default: the paper's, ``data/design/paper_cases.toml``).
     bands, fmin, fmax : keyword-only
-        Extraction bands [Hz] (see :func:`ident.identification.identify`).
+        Extraction bands [Hz] (see :func:`ident.update.identification.identify`).
     """
     if isinstance(design, DesignFile):
         cases = design

@@ -12,11 +12,11 @@ element stiffness (Eq. 19) is garbled (data/paper/ERRATA.md); the standard matri
     22L & 4L^2 & 13L & -3L^2 \\\\ 54 & 13L & 156 & -22L \\\\ -13L & -3L^2 & -22L & 4L^2
     \\end{bmatrix}.
 
-:func:`build_fe` meshes a :class:`~ident.description.BeamDescription` (nodes at the ends, the
+:func:`build_fe` meshes a :class:`~ident.fe.description.BeamDescription` (nodes at the ends, the
 segment joints and every patch edge, optionally refined) and returns a :class:`BeamFE` holding the
 per-element matrices and the DOF map, so that an element-level identification can scale element
 matrices (:meth:`BeamFE.assemble`). :func:`build_model` turns a description into the shared
-:class:`~ident.model.StructuralModel` (full, Guyan- or SEREP-reduced).
+:class:`~ident.fe.model.StructuralModel` (full, Guyan- or SEREP-reduced).
 
 Global DOF numbering: node i has ``w_i`` at ``2 i`` and ``theta_i`` at ``2 i + 1``; node 0 is at
 x = 0 (the left end). Constrained DOFs (clamped: w and theta; pinned: w) are removed; the
@@ -687,7 +687,7 @@ def build_model(
     reduction: Reduction = "guyan",
     n_modes: int | None = None,
 ) -> StructuralModel:
-    """Build the :class:`~ident.model.StructuralModel` of a beam description.
+    """Build the :class:`~ident.fe.model.StructuralModel` of a beam description.
 
     Parameters
     ----------

@@ -14,7 +14,7 @@ i.e. ``v_d/v_s = (G omega_f/Q) s / (s^2 + (omega_f/Q) s + omega_f^2)``. For all 
 ``v_d'' + A* v_d' + B* v_d = G^h S K_s q''`` with ``A* = diag(omega_f/Q)``,
 ``B* = diag(omega_f^2)``, ``G^h = diag(G omega_f/Q)`` and S selecting each filter's sensor. The
 structure (Eq. 38) is driven by the filter outputs routed to the actuators (routing matrix P):
-``M q'' + C q' + K q = -K_D (P v_d + u)`` in the model's sign convention (:mod:`ident.model`),
+``M q'' + C q' + K q = -K_D (P v_d + u)`` in the model's sign convention (:mod:`ident.fe.model`),
 with ``u`` an external actuator voltage. Eq. (38) prints the structural force as
 ``T^D K_D v_d'`` (with a dot); the force of an actuator is proportional to its voltage
 (Eqs. 15, 35), so we read it as ``K_D v_d``.

@@ -66,7 +66,7 @@ def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
             f"segment joints and patch edges), got {n_elements}"
         )
 
-    def count(h: float) -> int:  # as ident.beam._mesh_nodes counts
+    def count(h: float) -> int:  # as ident.fe.beam._mesh_nodes counts
         return int(sum(max(1, math.ceil(L / h * (1 - 1e-9))) for L in intervals))
 
     breaks = np.unique(np.concatenate([intervals / k for k in range(1, n_elements + 1)]))[::-1]

@@ -20,7 +20,7 @@ and the density. For a layer in uniaxial stress the conversions are
 hence ``beta^-1 H = epsilon_33^S h_31 = e_31 = d31 Y``: the sensor and actuator constants depend on
 ``d31`` and ``Y`` only, not on the permittivity.
 
-Sign convention of the model (see :mod:`ident.model`): ``M q'' + C q' + K q = -K_D u``,
+Sign convention of the model (see :mod:`ident.fe.model`): ``M q'' + C q' + K q = -K_D u``,
 ``y = K_s q'``. For a transducer between rotations ``theta_a`` (left edge) and ``theta_b`` (right
 edge) on surface ``s`` (+1 top, z = +h; -1 bottom, z = -h) with wiring polarity ``p`` (+1 or -1):
 

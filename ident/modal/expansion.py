@@ -2,7 +2,7 @@
 
 A test measures mode shapes at a few DOFs (translations at the measurement points); the
 equation-error identification (:mod:`ident.update`) needs them at every model coordinate. Either
-the model is reduced to the measured coordinates (:mod:`ident.reduction`) or the measured shapes
+the model is reduced to the measured coordinates (:mod:`ident.fe.reduction`) or the measured shapes
 are expanded to all DOFs here:
 
 - **SEREP expansion** (O'Callahan, Avitabile and Riemer 1989): the measured shape is fitted, in

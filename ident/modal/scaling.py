@@ -114,7 +114,7 @@ def scale_to_residues(model: StructuralModel, modes: ModalResult) -> ModalScalin
     modes : ModalResult
         Measured modes with participation factors ``L`` (references: the model's actuators, in
         V; responses: velocities in m/s at its recovery DOFs, or its sensors in V -- SI rates,
-        see :func:`ident.identification.identify`, which converts the recording's units).
+        see :func:`ident.update.identification.identify`, which converts the recording's units).
 
     Raises
     ------

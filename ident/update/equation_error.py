@@ -829,7 +829,8 @@ def update_matrices(
     lam : (k,) array_like, complex
         Measured eigenvalues, rad/s, one of each conjugate pair (either member).
     phi : (n, k) array_like, complex
-        Measured eigenvectors at the model's DOFs (expanded, see :mod:`ident.expansion`, or the
+        Measured eigenvectors at the model's DOFs (expanded, see :mod:`ident.modal.expansion`, or
+        the
         model reduced to the measured coordinates); any scaling.
     parametrization : {"full", "element"}, keyword-only
         Unknowns: all entries of the symmetric matrices, or element factors (module docstring).
@@ -1167,7 +1168,8 @@ def update_model(
     phi : (n_dof, k) array_like, complex
     provenance : mapping, optional, keyword-only
         The caller's JSON-serializable record (e.g. from
-        :func:`ident.provenance.provenance_record` with the recording and its SHA-256 and the
+        :func:`ident.foundation.provenance.provenance_record` with the recording and its SHA-256
+        and the
         extraction settings). The identified model's provenance is this record with
         ``"identification"`` (options and summary) and ``"a_priori"`` (model0's provenance) added.
     **options

@@ -5,7 +5,7 @@
    when ``bands`` are given (a wide band with a mode near its lower edge is better split);
 3. the measured shapes (accelerometers and piezo sensors) turned into the a-priori model's
    coordinates through its recovery matrix and ``K_s``
-   (:func:`ident.expansion.coordinates_from_outputs`);
+   (:func:`ident.modal.expansion.coordinates_from_outputs`);
 4. the equation-error update of ``(M, C, K)`` (:func:`ident.update.update_model`). Default:
    the exact (minimum-change) method on the real normal-mode approximation of the measured
    shapes (:func:`ident.modal.real_normal_shapes`). With as many modes as coordinates these data
@@ -15,10 +15,11 @@
    shipped test their small errors in modes 4-5 move the identified frequencies by up to 14 %
    (20 noise seeds at 40 dB), where the real shapes keep every frequency within 1e-4;
 5. the modal scaling of the identified model to the measured residues of the actuator FRFs
-   (:func:`ident.scaling.scale_to_residues`): eigendata leave each mode's scale free, and with it
+   (:func:`ident.modal.scaling.scale_to_residues`): eigendata leave each mode's scale free, and
+   with it
    the input matrix ``B = -M^-1 K_D`` that a controller design needs.
 
-The result carries the identified :class:`~ident.model.StructuralModel` (provenance: the
+The result carries the identified :class:`~ident.fe.model.StructuralModel` (provenance: the
 recording's and the description's SHA-256, extraction and update settings) and report tables.
 """
 
