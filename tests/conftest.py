@@ -17,3 +17,19 @@ DATA = REPO / "data"
 def data_dir() -> Path:
     """The repository's data/ folder."""
     return DATA
+
+
+@pytest.fixture
+def piezo_error(capsys):
+    """Run piezo in-process on ``argv``: exit 2 and exactly one line on stderr, returned."""
+    from design.cli import EXIT_INPUT, main
+
+    def run(argv: list[str]) -> str:
+        assert main(argv) == EXIT_INPUT
+        err = capsys.readouterr().err
+        lines = err.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("piezo: error: "), err
+        assert "Traceback" not in err
+        return lines[0]
+
+    return run

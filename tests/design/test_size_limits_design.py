@@ -14,7 +14,6 @@ import pytest
 
 from design.analysis.innovations import free_decay_segments, innovations_from_recording
 from design.analysis.simulation import compensator_response, initial_response
-from design.cli import EXIT_INPUT, main
 from design.studies.sweep import (
     PlacementSweep,
     RobustnessSweep,
@@ -28,17 +27,6 @@ from ident.fe.full_model import mesh_for_elements
 from ident.foundation.errors import InputError
 from ident.foundation.limits import MAX_MEMORY_ENV, ResourceLimitError
 from ident.recording import ChannelInfo, RecordingWriter, TestSetup
-
-
-def _one_error_line(capsys, argv: list[str]) -> str:
-    """Run piezo in-process: exit 2 and exactly one line on stderr, returned."""
-    assert main(argv) == EXIT_INPUT
-    err = capsys.readouterr().err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("piezo: error: "), err
-    assert "Traceback" not in err
-    return lines[0]
-
 
 A = np.array([[0.0, 1.0], [-100.0, -0.2]])
 B = np.array([[0.0], [1.0]])
@@ -64,33 +52,33 @@ def test_initial_response_refuses_a_long_history():
         compensator_response(A, B, C, np.zeros((1, 1)), [1.0, 0.0], duration=1e9, dt=1e-5)
 
 
-def test_piezo_design_refuses_a_design_file_duration(tmp_path, data_dir, model_file, capsys):
+def test_piezo_design_refuses_a_design_file_duration(tmp_path, data_dir, model_file, piezo_error):
     text = (data_dir / "design" / "paper_cases.toml").read_text()
     design = tmp_path / "long.toml"
     design.write_text(text.replace("duration = 0.25", "duration = 1e9", 1))
     assert "duration = 1e9" in design.read_text()
     out = tmp_path / "out"
-    line = _one_error_line(capsys, ["design", str(model_file), "--design", str(design),
+    line = piezo_error(["design", str(model_file), "--design", str(design),
                                     "--out", str(out)])
     assert "duration: 1e+09 s at dt" in line and "PiB of memory" in line
     assert not out.exists()
 
 
-def test_piezo_design_names_a_bad_design_file(tmp_path, model_file, capsys):
+def test_piezo_design_names_a_bad_design_file(tmp_path, model_file, piezo_error):
     # already right before issue 14: kept as a regression test
     design = tmp_path / "bad.toml"
     design.write_text('version = 1\nduration = "x"\n')
-    line = _one_error_line(capsys, ["design", str(model_file), "--design", str(design),
+    line = piezo_error(["design", str(model_file), "--design", str(design),
                                     "--out", str(tmp_path / "out")])
     assert "bad.toml: duration: must be a number" in line
 
 
-def test_spillover_elements_are_checked_before_meshing(beam, model_file, tmp_path, capsys):
+def test_spillover_elements_are_checked_before_meshing(beam, model_file, tmp_path, piezo_error):
     with pytest.raises(ResourceLimitError, match=r"^n_elements: 100000 elements would need "
                        r"about 1\.16 TiB of memory"):
         mesh_for_elements(load_description(beam), 100000)
     out = tmp_path / "sp"
-    line = _one_error_line(capsys, ["spillover", str(model_file), "--beam", str(beam),
+    line = piezo_error(["spillover", str(model_file), "--beam", str(beam),
                                     "--elements", "100000", "--out", str(out)])
     assert "n_elements: 100000 elements" in line and not out.exists()
 
@@ -120,9 +108,9 @@ def test_run_sweep_checks_the_size_of_any_sweep(tmp_path, monkeypatch):
     assert not (tmp_path / "sw").exists()
 
 
-def test_piezo_sweep_refuses_a_huge_grid_in_one_line(beam, tmp_path, capsys):
+def test_piezo_sweep_refuses_a_huge_grid_in_one_line(beam, tmp_path, piezo_error):
     out = tmp_path / "sw"
-    line = _one_error_line(capsys, ["sweep", str(beam), "--vary", "pair1.position=0:0.08:10000",
+    line = piezo_error(["sweep", str(beam), "--vary", "pair1.position=0:0.08:10000",
                                     "--vary", "pair1.length=0.01:0.02:10000", "--out", str(out)])
     assert line.startswith("piezo: error: --vary: 1e+08 points would need about 381 GiB")
     assert not out.exists()
@@ -137,7 +125,7 @@ def _empty_recording(path: Path) -> Path:
     return path
 
 
-def test_a_recording_of_0_samples_is_named_not_a_numpy_error(tmp_path, model_file, capsys):
+def test_a_recording_of_0_samples_is_named_not_a_numpy_error(tmp_path, model_file, piezo_error):
     from ident.fe.model import StructuralModel
 
     rec = _empty_recording(tmp_path / "empty.mcap")
@@ -147,14 +135,14 @@ def test_a_recording_of_0_samples_is_named_not_a_numpy_error(tmp_path, model_fil
         innovations_from_recording(StructuralModel.load(model_file), rec,
                                    sensors=["pair1_sensor", "pair2_sensor"], references=["f"],
                                    snr_db=40.0)
-    line = _one_error_line(capsys, ["validate", str(model_file), str(rec), "--snr-db", "40",
+    line = piezo_error(["validate", str(model_file), str(rec), "--snr-db", "40",
                                     "--references", "f", "--out", str(tmp_path / "v")])
     assert "has 0 samples" in line and "zero-size" not in line
 
 
-def test_validate_snr_beyond_double_precision_is_explained(data_dir, tmp_path, capsys):
+def test_validate_snr_beyond_double_precision_is_explained(data_dir, tmp_path, piezo_error):
     # already right before issue 14 (no 'V must be positive definite'): a regression test
-    line = _one_error_line(capsys, [
+    line = piezo_error([
         "validate", str(data_dir / "recording" / "truth_model.npz"),
         str(data_dir / "recording" / "paper_beam_test.mcap"), "--snr-db", "1e12",
         "--out", str(tmp_path / "v")])

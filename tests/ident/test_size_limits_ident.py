@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from design.cli import EXIT_INPUT, main
 from ident.fe.beam import build_fe, build_model
 from ident.fe.description import load_description
 from ident.fe.model import ModelFileError, StructuralModel
@@ -34,16 +33,6 @@ from ident.recording.ingest import ingest
 from ident.recording.reader import RecordingError
 from ident.recording.uff import export_uff
 from ident.virtual_test import TestSystem, simulate_test
-
-
-def _one_error_line(capsys, argv: list[str]) -> str:
-    """Run piezo in-process: exit 2 and exactly one line on stderr, returned."""
-    assert main(argv) == EXIT_INPUT
-    err = capsys.readouterr().err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("piezo: error: "), err
-    assert "Traceback" not in err
-    return lines[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -114,8 +103,8 @@ def test_mesh_size_limit_follows_the_environment(tmp_path, data_dir, monkeypatch
         build_model(d)
 
 
-def test_piezo_beam_refuses_a_fine_mesh_in_one_line(tmp_path, data_dir, capsys):
-    line = _one_error_line(capsys, ["beam", str(_fine_mesh(tmp_path, data_dir, 1e-7))])
+def test_piezo_beam_refuses_a_fine_mesh_in_one_line(tmp_path, data_dir, piezo_error):
+    line = piezo_error(["beam", str(_fine_mesh(tmp_path, data_dir, 1e-7))])
     assert "mesh.max_element_length: 1e-07 m gives" in line and "608 TiB" in line
 
 
@@ -141,9 +130,9 @@ def test_simulate_test_rejects_non_finite_rates(bad):
 
 
 @pytest.mark.parametrize("option", [["--fs", "1e12"], ["--frame-length", "1e9"]])
-def test_piezo_simulate_test_refuses_sizes_in_one_line(tmp_path, data_dir, capsys, option):
+def test_piezo_simulate_test_refuses_sizes_in_one_line(tmp_path, data_dir, piezo_error, option):
     out = tmp_path / "x.mcap"
-    line = _one_error_line(capsys, ["simulate-test", "--model",
+    line = piezo_error(["simulate-test", "--model",
                                     str(data_dir / "recording" / "truth_model.npz"),
                                     "-o", str(out), *option])
     assert "fs, frame_length, n_averages" in line and "PiB of memory" in line
@@ -194,10 +183,10 @@ def test_a_non_model_file_is_not_advised_to_be_unpickled(tmp_path, data_dir, con
     assert "pickle" not in str(info.value)
 
 
-def test_info_on_a_folder_says_it_is_a_folder(tmp_path, capsys):
+def test_info_on_a_folder_says_it_is_a_folder(tmp_path, piezo_error):
     with pytest.raises(RecordingError, match="is a folder, not a recording file"):
         Recording(tmp_path)
-    line = _one_error_line(capsys, ["info", str(tmp_path)])
+    line = piezo_error(["info", str(tmp_path)])
     assert "is a folder, not a recording file" in line
 
 
@@ -214,13 +203,13 @@ def _write(path: Path, *, n: int = 0, frf: FRFData | None = None) -> Path:
     return path
 
 
-def test_fmax_above_the_last_line_is_refused(tmp_path, capsys):
+def test_fmax_above_the_last_line_is_refused(tmp_path, piezo_error):
     frf = _frf()
     for method in (lscf, era):
         with pytest.raises(InputError, match=r"fmax = 1e\+06 Hz is above"):
             method(frf, fmax=1e6)
     rec = _write(tmp_path / "frf.mcap", frf=frf)
-    line = _one_error_line(capsys, ["modes", str(rec), "-o", str(tmp_path / "m.csv"),
+    line = piezo_error(["modes", str(rec), "-o", str(tmp_path / "m.csv"),
                                     "--fmax", "1e6", "--no-save"])
     assert "fmax = 1e+06 Hz is above the FRFs' last line, 500 Hz" in line
 
@@ -233,26 +222,26 @@ def test_nperseg_below_2_is_an_error_not_the_default(tmp_path, nperseg):
         assert frf_from_recording(rec).f.size == 33  # None: the stated frame length, 64
 
 
-def test_ingest_refuses_a_date_that_is_not_iso_8601(tmp_path, capsys):
+def test_ingest_refuses_a_date_that_is_not_iso_8601(tmp_path, piezo_error):
     csv = tmp_path / "t.csv"
     csv.write_text("time [s],a [V]\n0,1\n0.01,2\n0.02,3\n")
     out = tmp_path / "t.mcap"
     with pytest.raises(InputError, match="setup date 'notadate' is not an ISO 8601 date"):
         ingest([csv], out, setup={"date": "notadate"})
     assert not out.exists()
-    line = _one_error_line(capsys, ["ingest", str(csv), "-o", str(out), "--date", "notadate"])
+    line = piezo_error(["ingest", str(csv), "-o", str(out), "--date", "notadate"])
     assert "is not an ISO 8601 date" in line and not out.exists()
     ingest([csv], out, setup={"date": "2026-12-14T09:30:00"})
     with Recording(out) as rec:
         assert rec.setup.date == "2026-12-14T09:30:00"
 
 
-def test_export_uff_with_nothing_selected_writes_nothing(tmp_path, capsys):
+def test_export_uff_with_nothing_selected_writes_nothing(tmp_path, piezo_error):
     rec = _write(tmp_path / "r.mcap", n=100)
     out = tmp_path / "x.uff"
     with pytest.raises(InputError, match="nothing to export: no time groups and no FRF sets "
                        r"selected \(it has time groups: run1; FRF sets: none\)"):
         export_uff(rec, out, groups=[], frfs=None)
-    line = _one_error_line(capsys, ["export-uff", str(rec), "--only", "frf", "-o", str(out)])
+    line = piezo_error(["export-uff", str(rec), "--only", "frf", "-o", str(out)])
     assert "nothing to export" in line
     assert not out.exists()
