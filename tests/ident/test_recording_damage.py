@@ -398,3 +398,29 @@ def test_a_temporary_file_of_a_running_process_is_never_touched(tmp_path):
     atomic_write_text(tmp_path / "notes.txt", "x")
     assert mine.read_text() == "in progress"
     assert [p.running for p in partial_files(tmp_path / "notes.txt")] == [True]
+
+
+REALDATA = Path(__file__).resolve().parents[2].parent / "shared" / "realdata" / "pyuff-samples"
+DAQ_58B = REALDATA / "MPSTD#Set001_2024_10_08_10_27_07.uff"
+
+
+@pytest.mark.skipif(not DAQ_58B.exists(), reason="../shared/realdata is not beside the project")
+def test_a_cut_recording_of_a_real_daq_file_keeps_its_whole_blocks_bit_for_bit(tmp_path):
+    # data the project did not make: a commercial DAQ's float32 binary 58b export, 4 channels,
+    # 222,400 samples; its recording is cut at half its bytes (the original file is attached
+    # after the time blocks, so the cut falls inside the attachment or the last blocks)
+    rec = ingest([DAQ_58B], tmp_path / "daq.mcap")
+    with Recording(rec) as r:
+        (group,) = r.groups
+        full = r.read_time(group).data
+    raw = rec.read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(raw[: len(raw) // 2])
+    report = repair_recording(tmp_path / "cut.mcap", tmp_path / "fixed.mcap")
+    assert report.cut_off and not report.complete
+    recovered = report.samples[group]
+    # every 1 MiB chunk before the cut survives: at least half of the 3.6 MB of samples
+    assert recovered >= full.shape[0] // 2
+    with Recording(tmp_path / "fixed.mcap") as fixed:
+        got = fixed.read_time(group).data
+    assert got.shape == (recovered, full.shape[1])
+    assert got.tobytes() == full[:recovered].tobytes()  # the kept samples are bit-exact
