@@ -36,6 +36,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "build_model": "ident.fe.beam",
     "frequency_table": "ident.fe.beam",
     "hermite_shape": "ident.fe.beam",
+    "interval_elements": "ident.fe.beam",
     "model_memory": "ident.fe.beam",
     "patch_rows": "ident.fe.beam",
     "patch_table": "ident.fe.beam",

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, overload
 
@@ -61,6 +62,7 @@ __all__ = [
     "build_model",
     "frequency_table",
     "hermite_shape",
+    "interval_elements",
     "model_memory",
     "patch_rows",
     "patch_table",
@@ -565,12 +567,20 @@ def _key_nodes(d: BeamDescription) -> list[float]:
     return merged
 
 
+def interval_elements(lengths: Sequence[float], h_max: float | None) -> list[int]:
+    """Elements of each interval between key nodes when split to at most ``h_max`` [m] each.
+
+    The mesh's rule (docs/beam-description.md): at least one element per interval; ``None``
+    means no limit.
+    """
+    # the relative slack keeps an interval of exactly k * h_max at k elements
+    return [1 if h_max is None else max(1, math.ceil(L / h_max * (1 - 1e-9))) for L in lengths]
+
+
 def _interval_elements(d: BeamDescription, merged: list[float]) -> list[int]:
     """Elements of each interval between key nodes: split to at most max_element_length."""
-    h_max = d.mesh.max_element_length
-    # the relative slack keeps an interval of exactly k * h_max at k elements
-    return [1 if h_max is None else max(1, math.ceil((xb - xa) / h_max * (1 - 1e-9)))
-            for xa, xb in itertools.pairwise(merged)]
+    return interval_elements([xb - xa for xa, xb in itertools.pairwise(merged)],
+                             d.mesh.max_element_length)
 
 
 # Bytes per element of a BeamFE (element matrices, DOF maps, sections, piezo rows: about 40

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ident.fe.beam import build_fe, build_model, model_memory
+from ident.fe.beam import build_fe, build_model, interval_elements, model_memory
 from ident.fe.description import BeamDescription, parse_description
 from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
@@ -66,8 +66,8 @@ def mesh_for_elements(description: BeamDescription, n_elements: int) -> float:
             f"segment joints and patch edges), got {n_elements}"
         )
 
-    def count(h: float) -> int:  # as ident.fe.beam._mesh_nodes counts
-        return int(sum(max(1, math.ceil(L / h * (1 - 1e-9))) for L in intervals))
+    def count(h: float) -> int:
+        return sum(interval_elements(intervals.tolist(), h))
 
     breaks = np.unique(np.concatenate([intervals / k for k in range(1, n_elements + 1)]))[::-1]
     found = []
