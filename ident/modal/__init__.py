@@ -67,6 +67,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plot_frf": "ident.modal.plots",
     "plot_stabilization": "ident.modal.plots",
     "ModalScaling": "ident.modal.scaling",
+    "ResidueFit": "ident.modal.scaling",
+    "fit_to_residues": "ident.modal.scaling",
     "scale_to_residues": "ident.modal.scaling",
     "REASONS": "ident.modal.selection",
     "band_edge": "ident.modal.selection",

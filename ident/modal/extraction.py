@@ -763,7 +763,8 @@ def lsfd(
     dict
         ``R`` (N, l, m) residues, ``phi`` (l, N) normalized shapes, ``L`` (N, m) participation
         factors (``R_r = phi_r L_r^T``), ``mpc`` (N,), ``rank1_error`` (N,), ``fit_error`` (the
-        relative 2-norm misfit of all FRFs in the band).
+        relative 2-norm misfit of all FRFs in the band), ``residuals`` ((5, l, m) real
+        ``c_p`` for ``p = -2..2``, None without) and ``omega_c`` [rad/s].
     """
     band, lo, hi = _band(frf, fmin, fmax)
     lam = as_float_array(lam, "lam", ndim=1, allow_complex=True).astype(complex)
@@ -779,7 +780,9 @@ def lsfd(
     phi, L, err = _rank_one(R)
     phi, L_norm = _normalize(phi, L)
     return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
-            "fit_error": fit_error}
+            "fit_error": fit_error,
+            "residuals": coef[2 * N:].reshape(-1, l, m) if residuals else None,
+            "omega_c": 0.5 * (band.omega[0] + band.omega[-1])}
 
 
 def _lsfd_design(omega: np.ndarray, lam_w: np.ndarray, residuals: bool) -> np.ndarray:

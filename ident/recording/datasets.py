@@ -14,7 +14,7 @@ These are plain containers, validated when constructed. The estimators that prod
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -194,6 +194,23 @@ class FRFData:
             f=self.f[keep],
             H=self.H[keep],
             coherence=None if self.coherence is None else self.coherence[keep],
+        )
+
+    def select_outputs(self, outputs: Sequence[str]) -> FRFData:
+        """The FRFs of the responses named in ``outputs`` (channel names), in that order."""
+        have = list(self.outputs or ())
+        missing = [o for o in outputs if o not in have]
+        if missing:
+            raise InputError(f"outputs: {missing} are not responses of the FRF set {have}")
+        rows = [have.index(o) for o in outputs]
+
+        def pick(values: tuple[str, ...] | None) -> tuple[str, ...] | None:
+            return None if values is None else tuple(values[i] for i in rows)
+
+        return self.replace(
+            H=self.H[:, rows], outputs=tuple(outputs), output_dofs=pick(self.output_dofs),
+            output_units=pick(self.output_units),
+            coherence=None if self.coherence is None else self.coherence[:, rows],
         )
 
     def replace(self, **changes) -> FRFData:

@@ -17,7 +17,12 @@
 5. the modal scaling of the identified model to the measured residues of the actuator FRFs
    (:func:`ident.modal.scaling.scale_to_residues`): eigendata leave each mode's scale free, and
    with it
-   the input matrix ``B = -M^-1 K_D`` that a controller design needs.
+   the input matrix ``B = -M^-1 K_D`` that a controller design needs;
+6. the output rows (``K_s``, the recovery rows of the measured points) and the actuator columns
+   (``K_D``) fitted to the residues of every response the model knows, piezo sensors included
+   (:func:`ident.modal.scaling.fit_to_residues`, at the poles of step 2 by LSFD): the
+   description's piezo constants and recovery read the identified coordinates only as well as
+   the description fits the beam, and a design needs the actuator-to-sensor loop as measured.
 
 The result carries the identified :class:`~ident.fe.model.StructuralModel` (provenance: the
 recording's and the description's SHA-256, extraction and update settings) and report tables.
@@ -28,7 +33,7 @@ from __future__ import annotations
 import itertools
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -43,9 +48,9 @@ from ident.foundation.provenance import file_sha256, package_version
 from ident.foundation.validation import check_choice
 from ident.modal.automatic import automatic_modes
 from ident.modal.expansion import coordinates_from_outputs
-from ident.modal.extraction import real_normal_shapes
+from ident.modal.extraction import lsfd, real_normal_shapes
 from ident.modal.frf import describe_estimation, frf_from_recording
-from ident.modal.scaling import ModalScaling, scale_to_residues
+from ident.modal.scaling import ModalScaling, ResidueFit, fit_to_residues, scale_to_residues
 from ident.recording.datasets import FRFData, ModalResult
 from ident.recording.reader import Recording
 from ident.update.adequacy import Adequacy, check_adequacy, converged_mesh
@@ -57,6 +62,8 @@ __all__ = ["IDENTIFY_REDUCTIONS", "Identification", "identification_report", "id
 #: ``"auto"`` (Guyan; where the adequacy check refuses it, SEREP onto the key nodes' rotations
 #: of a converged mesh, then SEREP onto every rotation of the description's mesh).
 IDENTIFY_REDUCTIONS = ("guyan", "serep", "none", "auto")
+# half-width (ratio) of the band around a mode in which its residues at every response are fitted
+_LOCAL_BAND = 1.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +73,8 @@ class Identification:
     Attributes
     ----------
     model : StructuralModel
-        The identified model (the a-priori model's ``K_s``, ``K_D``, recovery and labels).
+        The identified model (the a-priori model's labels; ``K_s``, ``K_D`` and the measured
+        recovery rows fitted to the residues where ``residue_fit`` is not None).
     a_priori : StructuralModel
         The a-priori model built from the beam description.
     modes : ModalResult
@@ -83,6 +91,9 @@ class Identification:
         The FRFs the modes came from.
     notes : tuple of str
         What the identification chose on its own (a reduction the adequacy check picked).
+    residue_fit : ResidueFit or None
+        The output rows and actuator columns fitted to the residues of every response the model
+        knows (None without the modal scaling).
     """
 
     model: StructuralModel
@@ -94,6 +105,7 @@ class Identification:
     tables: UpdateTables
     frf: FRFData
     notes: tuple[str, ...] = ()
+    residue_fit: ResidueFit | None = None
 
 
 # SI factor and time derivative (relative to velocity) of the response units a beam test uses
@@ -351,19 +363,25 @@ def identify(
                 f"{'used' if accelerometers else 'not used'}); the model needs at least "
                 f"{n_least}{' (the rotations of its key nodes)' if auto else ''}"
             )
-        frf = frf_from_recording(rec, group=group, runs=runs, responses=use, nperseg=nperseg,
-                                 window=window, overlap=overlap,
-                                 exponential_end=exponential_end)
+        # every response the model knows gives residues for the fit of its outputs (step 6)
+        everything = set(recovery_labels) | set(sensor_labels)
+        extra = [c for c, d in zip(responses, dofs, strict=True)
+                 if d in everything and c not in use]
+        frf_all = frf_from_recording(rec, group=group, runs=runs, responses=use + extra,
+                                     nperseg=nperseg, window=window, overlap=overlap,
+                                     exponential_end=exponential_end)
+    frf = frf_all.select_outputs(use) if extra else frf_all
     spans = list(bands) if bands else [(fmin, fmax)]
     _check_bands(spans)
     _check_band_range(spans, frf, rec_path.name)
     # the whole-band extraction with physical-pole selection and per-mode refinement of
     # `piezo modes` (ident.modal.automatic): one band needs no hand-made sub-bands
-    modes = _merge([automatic_modes(frf, fmin=lo, fmax=hi, max_order=max_order).modes
-                    for lo, hi in spans])
+    parts = [automatic_modes(frf, fmin=lo, fmax=hi, max_order=max_order).modes
+             for lo, hi in spans]
+    raw = _merge(parts)
     if frf.output_units is None or frf.input_units is None:  # FRFData fills in "" units
         raise TypeError("the FRFs carry no units: not an FRFData as constructed")
-    modes = _to_si_rates(modes, frf.output_units, frf.input_units, rec_path.name,
+    modes = _to_si_rates(raw, frf.output_units, frf.input_units, rec_path.name,
                          in_dofs=frf.input_dofs)
     if modes.lam.size == 0:
         raise InputError(f"{rec_path.name}: no physical modes found in {spans} Hz")
@@ -418,6 +436,15 @@ def identify(
                          "kN) among them: "
                          "combine a run of the actuators (--run HAMMER PULSES), or scale none")
     scaling = scale_to_residues(updated.model, modes) if scale == "residues" else None
+    fit = None
+    if scaling is not None:
+        fit = fit_to_residues(scaling.model, _residues_at(frf_all, raw, parts, spans,
+                                                          use, rec_path.name))
+        residual = _out_of_band_residual(frf_all, raw, spans, a_priori)
+        if residual is not None:
+            provenance = fit.model.provenance_dict()
+            provenance["out-of-band residual"] = residual
+            fit = replace(fit, model=fit.model.replace(provenance=provenance))
     actuators = set(a_priori.actuator_labels or ())
     if scaling is not None and not actuators & set(modes.input_labels or ()):
         # the force residues fix the modal masses; what the actuators do to each mode is then
@@ -426,11 +453,87 @@ def identify(
             "scaled to force residues only: the actuators' authority (B) was not measured and "
             "rests on the description's piezo constants; check designs against a run of the "
             "actuators (--run with their references)")
+    model = (fit.model if fit is not None else scaling.model if scaling is not None
+             else updated.model)
     return Identification(
-        model=scaling.model if scaling is not None else updated.model, a_priori=a_priori,
+        model=model, a_priori=a_priori,
         modes=modes, phi=phi, update=updated.result, scaling=scaling,
-        tables=update_tables(updated.result), frf=frf, notes=tuple(notes),
+        tables=update_tables(updated.result), frf=frf, notes=tuple(notes), residue_fit=fit,
     )
+
+
+def _out_of_band_residual(frf: FRFData, raw: ModalResult,
+                          spans: Sequence[tuple[float | None, float | None]],
+                          model: StructuralModel) -> dict[str, Any] | None:
+    """What the modes above the band add to the piezo sensors' FRFs from the actuators: the
+    upper residual ``H(w) ~ j w D1`` of a rate output (LSFD over the highest band with its
+    poles, :func:`ident.modal.extraction.lsfd`), ``D1`` (sensors x actuators) in V s/V.
+
+    A collocated loop's zeros, and with them how far a strong gain can move a mode, depend on
+    it; ``piezo design`` checks each case's closed loop against it. None where the FRFs lack
+    the sensors or the actuators in V."""
+    sensors = [o for o, d, u in zip(frf.outputs or (), frf.output_dofs or (),
+                                    frf.output_units or (), strict=True)
+               if d in (model.sensor_labels or ()) and u in ("V", "mV")]
+    actuators = [i for i, (name, u) in enumerate(zip(frf.inputs or (), frf.input_units or (),
+                                                     strict=True))
+                 if name in (model.actuator_labels or ()) and u in _REFERENCE_UNITS]
+    if not sensors or not actuators:
+        return None
+    lo, hi = max(spans, key=lambda span: span[1] if span[1] is not None else np.inf)
+    sub = frf.select_outputs(sensors)
+    lo_f = lo if lo is not None else float(sub.f[1])
+    hi_f = hi if hi is not None else float(sub.f[-1])
+    f = np.abs(raw.lam) / (2 * np.pi)
+    d = lsfd(sub, raw.lam[(f >= lo_f) & (f <= hi_f)], fmin=lo_f, fmax=hi_f)
+    # the p = 1 term c_1 (j w / w_c): D1 = c_1 / w_c, in the FRFs' units, then SI
+    D1 = d["residuals"][3][:, actuators] / d["omega_c"]
+    out_si = np.array([_RESPONSE_UNITS[u][0] for u in sub.output_units or ()])
+    in_si = np.array([_REFERENCE_UNITS[(frf.input_units or ())[i]] for i in actuators])
+    D1 = D1 * out_si[:, None] / in_si[None, :]
+    return {"D1 [V s/V]": D1.tolist(),
+            "sensors": [(sub.output_dofs or ())[k] for k in range(len(sensors))],
+            "actuators": [(frf.inputs or ())[i] for i in actuators],
+            "band [Hz]": [lo_f, hi_f]}
+
+
+def _residues_at(frf: FRFData, raw: ModalResult, parts: Sequence[ModalResult],
+                 spans: Sequence[tuple[float | None, float | None]], used: Sequence[str],
+                 source: str) -> ModalResult:
+    """The modes ``raw`` extracted from the responses ``used`` of ``frf``, with their shapes at
+    the other responses of ``frf`` too, in SI rates.
+
+    The other responses' residues come from LSFD at the extracted poles, mode by mode over the
+    lines from ``f / 1.5`` to ``1.5 f`` within its band (with the poles found there), where its
+    lower and upper residuals stay local; their shapes are the least-squares fit of those
+    residues for the extraction's participation factors ``L`` (``R_r = phi_r L_r^T``)."""
+    extra = [o for o in (frf.outputs or ()) if o not in used]
+    phi, dofs = raw.phi, tuple(raw.dof_labels or ())
+    if extra and raw.L is not None:
+        other = frf.select_outputs(extra)
+        f_all = np.abs(raw.lam) / (2 * np.pi)
+        phi_extra = np.zeros((len(extra), raw.lam.size), complex)
+        r = 0
+        for part, (lo, hi) in zip(parts, spans, strict=True):
+            for lam in part.lam:
+                f = abs(lam) / (2 * np.pi)
+                a = max(f / _LOCAL_BAND, lo if lo is not None else float(other.f[1]))
+                b = min(f * _LOCAL_BAND, hi if hi is not None else float(other.f[-1]))
+                near = raw.lam[(f_all >= a) & (f_all <= b)]
+                d = lsfd(other, near, fmin=a, fmax=b)
+                R = d["R"][int(np.argmin(np.abs(near - lam)))]
+                L = raw.L[r]
+                phi_extra[:, r] = R @ L.conj() / np.vdot(L, L).real
+                r += 1
+        phi = np.vstack([phi, phi_extra])
+        dofs = dofs + tuple(other.output_dofs or ())
+    units = tuple(frf.select_outputs([*used, *extra]).output_units or ())
+    if frf.input_units is None:  # FRFData fills in "" units
+        raise TypeError("the FRFs carry no units: not an FRFData as constructed")
+    full = ModalResult(lam=raw.lam, phi=phi, dof_labels=dofs, L=raw.L,
+                       input_labels=raw.input_labels, method=raw.method, source=raw.source)
+    return _to_si_rates(full, units, frf.input_units, source,
+                        in_dofs=frf.input_dofs)
 
 
 @dataclass(frozen=True, eq=False)
@@ -547,6 +650,17 @@ def identification_report(result: Identification) -> str:
             "`s` multiplies the modal mass and stiffness of each mode (1: unchanged).",
             "",
             result.scaling.table.to_markdown(floatfmt=".4g"),
+            "",
+        ]
+    if result.residue_fit is not None:
+        parts += [
+            "## Outputs and actuators fitted to the residues",
+            "The rows of " + ", ".join(f"`{u}`" for u in result.residue_fit.updated)
+            + " now reproduce each measured mode's residues at every response (misfit: the "
+            "relative 2-norm over responses and references; imaginary part: what the real "
+            "normal modes leave out).",
+            "",
+            result.residue_fit.table.to_markdown(floatfmt=".4g"),
             "",
         ]
     return "\n".join(parts)

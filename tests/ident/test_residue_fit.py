@@ -1,0 +1,132 @@
+"""Output rows and actuator columns fitted to measured residues: round trips with known truth.
+
+The truth's residues are computed here from its own state space (eigenvectors of ``A``, no code
+of the module under test); the model to fit is the truth with its sensor, actuator and
+accelerometer matrices disturbed, which leaves its modes unchanged: eigendata cannot see the
+disturbance, residues can.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ident.fe.beam import build_model
+from ident.fe.calibration import calibrate_modes
+from ident.fe.description import load_description
+from ident.modal.scaling import fit_to_residues
+from ident.recording.datasets import ModalResult
+
+
+@pytest.fixture(scope="module")
+def truth(data_dir):
+    beam = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
+    return calibrate_modes(beam, [376.0, 2330.0, 6536.0, 12919.0, 20753.0],
+                           [0.0178, 0.0041, 0.0038, 0.0022, 0.0023])
+
+
+def _outputs(model, labels):
+    """Velocity output rows (l, 2n) of recovery DOFs and sensors, by label."""
+    n = model.n_dof
+    rows = [model.K_s[model.sensor_labels.index(o)] if o in model.sensor_labels
+            else model.recovery[model.recovery_labels.index(o)] for o in labels]
+    return np.hstack([np.zeros((len(labels), n)), np.asarray(rows)])
+
+
+def _residues(model, labels, modes=None):
+    """ModalResult of ``model``'s own modes (all, or the indices ``modes`` in increasing
+    frequency): ``R_r = (C v_r)(w_r B)`` from the eigenvectors of its state space."""
+    ss = model.state_space()
+    lam, V = np.linalg.eig(ss.A)
+    W = np.linalg.inv(V)
+    up = np.flatnonzero(lam.imag > 0)
+    up = up[np.argsort(lam[up].imag)]
+    if modes is not None:
+        up = up[list(modes)]
+    return ModalResult(lam=lam[up], phi=_outputs(model, labels) @ V[:, up],
+                       dof_labels=tuple(labels), L=W[up] @ ss.B,
+                       input_labels=tuple(model.actuator_labels))
+
+
+def _frf(model, labels, f_hz):
+    ss = model.state_space()
+    C = _outputs(model, labels)
+    return np.array([C @ np.linalg.solve(2j * np.pi * f * np.eye(ss.A.shape[0]) - ss.A, ss.B)
+                     for f in f_hz])
+
+
+def _disturbed(truth, rng):
+    acc = [i for i, o in enumerate(truth.recovery_labels) if o.startswith("acc")]
+    T = truth.recovery.copy()
+    T[acc] *= 1 + 0.3 * rng.standard_normal(T[acc].shape)
+    for i in range(T.shape[0]):  # other labels of an accelerometer's point ("tip") with it
+        same = [j for j in acc if np.array_equal(truth.recovery[i], truth.recovery[j])]
+        if i not in acc and same:
+            T[i] = T[same[0]]
+    return truth.replace(K_s=truth.K_s * (1 + 0.5 * rng.standard_normal(truth.K_s.shape)),
+                         K_D=truth.K_D * (1 + 0.5 * rng.standard_normal(truth.K_D.shape)),
+                         recovery=T)
+
+
+def test_fit_reproduces_every_measured_frf(truth):
+    labels = [*truth.sensor_labels, *(o for o in truth.recovery_labels if o.startswith("acc"))]
+    wrong = _disturbed(truth, np.random.default_rng(3))
+    f = np.array([100.0, 376.0, 1500.0, 6536.0, 20753.0])
+    H_true = _frf(truth, labels, f)
+    assert np.linalg.norm(_frf(wrong, labels, f) - H_true) > 0.2 * np.linalg.norm(H_true)
+    result = fit_to_residues(wrong, _residues(truth, labels))
+    # every mode measured: the fitted model's FRFs are the truth's; the residues are exact, so
+    # what is left is rounding through eigenvectors of a stiffness spanning 1e8 to 1e10
+    H = _frf(result.model, labels, f)
+    assert np.allclose(H, H_true, rtol=1e-7, atol=1e-9 * np.abs(H_true).max())
+    assert (result.table["residue misfit after [-]"] < 1e-7).all()
+    assert (result.table["residue misfit before [-]"] > 0.05).all()
+    for name in ("M", "C", "K"):  # the modes are not touched
+        assert np.array_equal(getattr(result.model, name), getattr(wrong, name))
+    assert set(result.updated) >= {*truth.sensor_labels, *truth.actuator_labels}
+    # "tip" was the same point as the last accelerometer in the description: fitted with it
+    tip, last = (truth.recovery_labels.index(o) for o in ("tip", "acc7"))
+    assert np.array_equal(truth.recovery[tip], truth.recovery[last])
+    assert np.array_equal(result.model.recovery[tip], result.model.recovery[last])
+
+
+def test_fit_keeps_the_modes_it_did_not_measure(truth):
+    """Only modes 1-3 measured: modes 4-5 keep the disturbed model's output and input
+    components, modes 1-3 take the truth's residues."""
+    labels = list(truth.sensor_labels)
+    wrong = _disturbed(truth, np.random.default_rng(5))
+    result = fit_to_residues(wrong, _residues(truth, labels, modes=[0, 1, 2]))
+    fitted = _residues(result.model, labels)
+    true, before = _residues(truth, labels), _residues(wrong, labels)
+    for r in range(5):
+        R = np.outer(fitted.phi[:, r], fitted.L[r])
+        ref = true if r < 3 else before
+        R_ref = np.outer(ref.phi[:, r], ref.L[r])
+        assert np.allclose(R, R_ref, rtol=1e-7, atol=1e-9 * np.abs(R_ref).max()), r
+
+
+def test_noisy_responses_keep_the_model(truth):
+    """A response whose residue is far from a real mode's (a noisy sensor) is not fitted for
+    that mode: the table says how many were."""
+    labels = list(truth.sensor_labels)
+    wrong = _disturbed(truth, np.random.default_rng(7))
+    modes = _residues(truth, labels)
+    phi = modes.phi.copy()
+    phi[0, 0] *= np.exp(1j * 1.0)  # 57 degrees off the real mode
+    result = fit_to_residues(wrong, modes.__class__(
+        lam=modes.lam, phi=phi, dof_labels=modes.dof_labels, L=modes.L,
+        input_labels=modes.input_labels))
+    assert result.table.loc[1, "responses fitted"] == 1
+    assert (result.table.loc[2:, "responses fitted"] == 2).all()
+
+
+def test_fit_refuses_modes_the_model_does_not_have(truth):
+    labels = list(truth.sensor_labels)
+    modes = _residues(truth, labels)
+    far = modes.__class__(lam=modes.lam * 1.05, phi=modes.phi, dof_labels=modes.dof_labels,
+                          L=modes.L, input_labels=modes.input_labels)
+    with pytest.raises(ValueError, match="more than 1 % from every mode"):
+        fit_to_residues(truth, far)
+    with pytest.raises(ValueError, match="carry no participation factors"):
+        fit_to_residues(truth, modes.__class__(lam=modes.lam, phi=modes.phi,
+                                               dof_labels=modes.dof_labels))
