@@ -73,10 +73,14 @@ def _check_modes(model_path: Path, truth) -> None:
 
 
 def _warned_cases(stderr: str) -> set[str]:
-    """The cases ``piezo design`` warned about: a closed-loop mode outside the trusted band."""
+    """The cases ``piezo design`` warned about: a closed-loop mode outside the trusted band, or
+    a closed loop that the measured out-of-band residual changes by more than 10 %."""
     prefix = "piezo: warning: case "
-    return {line[len(prefix):].split(": the closed loop moves")[0]
+    return {line[len(prefix):].split(": ")[0]
             for line in stderr.splitlines() if line.startswith(prefix)}
+
+
+VOLTAGE_LIMITED = {"full G, max 120 V", "diagonal G, max 120 V"}
 
 
 PAPER_CASES = {"Q(a)", "Q(b)", "Q(c)", "G_p(a)", "G_d(a)"}
@@ -85,8 +89,9 @@ PAPER_CASES = {"Q(a)", "Q(b)", "Q(c)", "G_p(a)", "G_d(a)"}
 def _truth_closed_loop_check(out: Path, truth, warned: set[str],
                              cases: set[str] | None = None) -> None:
     """Each case's gain closed around the truth (u = -G y on the piezo sensors): stable, and,
-    unless ``piezo design`` warned that its closed loop leaves the trusted band, its modes'
-    zeta within 10 % of what the design predicted on the identified model."""
+    unless ``piezo design`` warned about it, its modes' zeta within 10 % of what the design
+    predicted on the identified model; a warned case is off by more than 10 % somewhere (the
+    warning is not idle)."""
     A, B, C = truth["A"], truth["B"], truth["C"]
     inputs, outputs = list(truth["inputs"]), list(truth["outputs"])
     act = [inputs.index("pair1_actuator"), inputs.index("pair2_actuator")]
@@ -100,16 +105,20 @@ def _truth_closed_loop_check(out: Path, truth, warned: set[str],
             G[int(element[1]) - 1, int(element[2]) - 1] = g  # g_ij: actuator i, sensor j
         lam = np.linalg.eigvals(A - B[:, act] @ G @ C[sen])
         assert lam.real.max() < 0, case  # the truth's closed loop is stable
-        # a case predicted outside the test's band is said (warned), not checked
-        if case in warned or (cases is not None and case not in cases):
+        if cases is not None and case not in cases:
             continue
         lam = lam[lam.imag > 0]
         omega_pred = damping[f"{case} omega [rad/s]"].to_numpy()
         zeta_pred = damping[f"{case} zeta [-]"].to_numpy()
+        errors = []
         for om, zp in zip(omega_pred, zeta_pred, strict=True):
             near = lam[int(np.argmin(np.abs(np.abs(lam) - om)))]
             zt = -near.real / abs(near)
-            assert abs(zp / zt - 1) < CLOSED_LOOP_RTOL, (case, om, zp, zt)
+            errors.append(abs(zp / zt - 1))
+        if case in warned:
+            assert max(errors) > CLOSED_LOOP_RTOL, (case, errors)
+        else:
+            assert max(errors) < CLOSED_LOOP_RTOL, (case, errors)
 
 
 @pytest.fixture(scope="module")
@@ -131,18 +140,36 @@ def test_burst_test_modes_within_the_acceptance(burst_identified, truth):
 @pytest.mark.slow
 def test_burst_test_closed_loop_predicted_within_10_percent(burst_identified, truth, tmp_path,
                                                             capsys):
-    """The paper's cases (the default design file): within 10 % of the truth. The voltage-
-    limited cases move mode 5 far above the band (2.7 and 8.9 kHz): piezo design warns, and
-    their predictions are indeed off (mode 4: zeta 0.68 predicted, 0.015 true), as the warning
-    says; what is not warned about must be right."""
+    """The default design file on the burst test's model: the paper's cases within 10 % of the
+    truth. The voltage-limited cases (gains near 20 V/V) keep every mode in the band, but the
+    truth's modes above it (1762, 2433 Hz ...) move their modes 3-5 (zeta 0.019/0.16/0.28
+    predicted, 0.013/0.050/0.035 true): piezo design warns that the measured out-of-band
+    residual changes them (to 0.013/0.043/0.033), and what is not warned about must be right."""
     code, model = burst_identified
     assert code == 0
     out = tmp_path / "design"
     capsys.readouterr()
     assert main(["design", str(model), "--out", str(out)]) == 0
     warned = _warned_cases(capsys.readouterr().err)
-    assert not warned & PAPER_CASES, warned
+    assert warned == VOLTAGE_LIMITED, warned
     _truth_closed_loop_check(out, truth, warned)
+
+
+@pytest.mark.slow
+def test_validate_passes_the_burst_model_and_fails_the_a_priori(burst_identified, recordings,
+                                                                tmp_path, capsys):
+    """`piezo validate` with its default settings (the noise stated as 40 dB SNR, as the test
+    was acquired) on the burst test's free decays: the identified model passes (its sensors'
+    rows fitted to the measured residues; before that fit, NIS mean 3.9), the a-priori fails."""
+    code, model = burst_identified
+    assert code == 0
+    apriori = tmp_path / "apriori.npz"
+    assert main(["beam", str(BEAM), "-o", str(apriori)]) == 0
+    for path, verdict in ((model, "passes"), (apriori, "fails")):
+        capsys.readouterr()
+        assert main(["validate", str(path), str(recordings["burst"]), "--snr-db", "40",
+                     "--out", str(tmp_path / verdict)]) == 0
+        assert f"model {verdict} the innovations test" in capsys.readouterr().out
 
 
 @pytest.mark.slow
@@ -204,15 +231,10 @@ def test_workflow_on_the_truths_modes_predicts_the_truths_closed_loop(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "measured on the truth's own modes: the voltage-limited case 'full G, max 120 V' keeps "
-    "every mode in the band (no warning) but its mode 1 zeta is predicted 0.0326 against the "
-    "truth's 0.0297 (+10.01 %; +14 % with main's former 1 mm pluck); the 5-mode model "
-    "lacks the residual flexibility of the truth's "
-    "modes above the band (1762, 2433 Hz ...), which a strong collocated gain feels; a "
-    "residual-mode correction (or a warning for it) is not built"))
-def test_truths_modes_predict_the_voltage_limited_cases_within_10_percent(
+def test_truths_modes_warn_about_the_voltage_limited_cases(
         truth_modes, recordings, truth, tmp_path, capsys):
+    """On the truth's own modes too, the voltage-limited cases rest on the modes above the band
+    (warned, and off by more than 10 %); every other case within 10 %."""
     model, out = tmp_path / "model.npz", tmp_path / "design"
     assert main(["identify", str(recordings["burst"]), "--beam", str(BEAM), *BAND,
                  "-o", str(model)]) == 0

@@ -329,7 +329,10 @@ def tradeoff(
         G0 = None
         for k, rh in enumerate(rho_arr):
             if name == "LQG":
-                des = lqg(A, B, C, Q, rh * R, W=W, V=V, X0=X0)
+                try:
+                    des = lqg(A, B, C, Q, rh * R, W=W, V=V, X0=X0)
+                except InputError:  # no stabilizing Riccati solution this cheap: a gap
+                    continue
                 reg = match_modes(A, A - B @ des.regulator_gain)
                 est = match_modes(A, A - des.estimator_gain @ C)
                 z = np.minimum(reg.zeta, est.zeta)

@@ -55,6 +55,7 @@ __all__ = [
     "case_table",
     "design_study",
     "gain_table",
+    "residual_closed_loop",
     "study_figures",
     "study_summary",
     "study_tables",
@@ -436,4 +437,85 @@ def band_warnings(study: DesignStudy, model: StructuralModel) -> tuple[str, ...]
             out.append(f"case {case}: the closed loop moves {where}, outside {lo:g}-{hi:g} Hz, "
                        "the band in which the identified model is trustworthy (the test did "
                        "not measure it there): the prediction there is an extrapolation")
+        else:
+            out += _residual_warning(study, model, case)
     return tuple(out)
+
+
+# how far above the band the residual's pseudo-modes sit, and the largest relative change of a
+# mode's closed-loop zeta that the measured residual may make before the prediction is said to
+# rest on the modes above the band (issue 11's 10 %)
+_RESIDUAL_ABOVE = 4.0
+_RESIDUAL_RTOL = 0.10
+
+
+def residual_closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, G: np.ndarray,
+                         D1: np.ndarray, *, omega: float) -> np.ndarray:
+    """Closed-loop eigenvalues of ``u = -G y`` with the modes above the band put back.
+
+    The modes above a model's band add ``j w D1`` to its rate outputs' FRFs below them (the
+    measured upper residual); here they are pseudo-modes at ``omega`` [rad/s] (undamped,
+    ``D1 = U S V^T``: input rows ``omega sqrt(S) V^T``, output columns ``omega U sqrt(S)``),
+    which add ``s omega^2 D1 / (s^2 + omega^2)``, ``s D1`` well below ``omega``.
+
+    Parameters
+    ----------
+    A, B, C : (n, n), (n, m), (r, n) ndarray
+        The model (Eqs. 50-52).
+    G : (m, r) ndarray
+        Output-feedback gain.
+    D1 : (r, m) ndarray
+        Upper residual of the outputs per input [s] (``piezo identify``'s
+        ``"out-of-band residual"``).
+    omega : float, keyword-only
+        Frequency of the pseudo-modes [rad/s], above the band.
+
+    Returns
+    -------
+    (n + 2 k,) ndarray of complex
+        Eigenvalues of the augmented closed loop (``k`` the rank of ``D1``).
+    """
+    U, sv, Vh = np.linalg.svd(D1, full_matrices=False)
+    keep = sv > sv.max() * 1e-12 if sv.size else sv > 0
+    k = int(keep.sum())
+    root = np.sqrt(sv[keep])
+    n = A.shape[0]
+    Aa = np.zeros((n + 2 * k, n + 2 * k))
+    Aa[:n, :n] = A
+    Aa[n:n + k, n + k:] = np.eye(k)
+    Aa[n + k:, n:n + k] = -omega**2 * np.eye(k)
+    Ba = np.vstack([B, np.zeros((k, B.shape[1])), omega * root[:, None] * Vh[keep]])
+    Ca = np.hstack([C, np.zeros((C.shape[0], k)), omega * U[:, keep] * root[None, :]])
+    return np.linalg.eigvals(Aa - Ba @ G @ Ca)
+
+
+def _residual_warning(study: DesignStudy, model: StructuralModel, case: str) -> list[str]:
+    """A case whose predicted closed-loop damping the measured out-of-band residual changes by
+    more than ``_RESIDUAL_RTOL`` (modes numbered from 1)."""
+    residual = (model.provenance or {}).get("out-of-band residual")
+    if not residual or list(residual["sensors"]) != list(model.sensor_labels or ()) \
+            or list(residual["actuators"]) != list(model.actuator_labels or ()):
+        return []
+    plant = model.state_space()
+    G = np.asarray(study.results[case].G, dtype=float)
+    top = 2 * np.pi * float(residual["band [Hz]"][1]) * _RESIDUAL_ABOVE
+    lam = residual_closed_loop(plant.A, plant.B, plant.C, G, np.asarray(residual["D1 [V s/V]"]),
+                               omega=top)
+    lam = lam[lam.imag > 0]
+    omega = np.asarray(study.damping[(case, "omega [rad/s]")], dtype=float)
+    zeta = np.asarray(study.damping[(case, "zeta [-]")], dtype=float)
+    changed = []
+    for mode, w, z in zip(study.damping.index, omega, zeta, strict=True):
+        if lam.size == 0 or not z > 0:
+            continue
+        pred = -w * z + 1j * w * np.sqrt(max(1 - z * z, 0.0))
+        near = lam[int(np.argmin(np.abs(lam - pred)))]
+        z_res = -near.real / abs(near)
+        if abs(z_res / z - 1) > _RESIDUAL_RTOL:
+            changed.append(f"mode {int(mode)} {z:.3g} -> {z_res:.3g}")
+    if not changed:
+        return []
+    return [f"case {case}: its closed loop rests on the modes above the band: with the "
+            f"measured out-of-band residual of the sensors (`piezo identify`), zeta "
+            f"{', '.join(changed)}; the prediction there is not trustworthy (a lower gain, "
+            "or a model identified over a wider band)"]
