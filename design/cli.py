@@ -192,8 +192,10 @@ def _run(args: argparse.Namespace) -> int:
                                                        **options))
     written = write_workflow(result, args.out)
     print(workflow_summary(result))  # fits 100 columns; the full tables are in the files
+    from design.analysis.tables import wrap_lines
+
     for note in result.identification.notes:
-        print(f"note: {note}")
+        print(wrap_lines(f"note: {note}"))
     _print_band_warnings(result.study, result.identification.model)
     print(f"\nwrote {len(written)} files to {args.out}")
     return 0

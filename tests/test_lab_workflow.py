@@ -80,8 +80,6 @@ def _warned_cases(stderr: str) -> set[str]:
             for line in stderr.splitlines() if line.startswith(prefix)}
 
 
-VOLTAGE_LIMITED = {"full G, max 120 V", "diagonal G, max 120 V"}
-
 
 PAPER_CASES = {"Q(a)", "Q(b)", "Q(c)", "G_p(a)", "G_d(a)"}
 
@@ -140,18 +138,18 @@ def test_burst_test_modes_within_the_acceptance(burst_identified, truth):
 @pytest.mark.slow
 def test_burst_test_closed_loop_predicted_within_10_percent(burst_identified, truth, tmp_path,
                                                             capsys):
-    """The default design file on the burst test's model: the paper's cases within 10 % of the
-    truth. The voltage-limited cases (gains near 20 V/V) keep every mode in the band, but the
-    truth's modes above it (1762, 2433 Hz ...) move their modes 3-5 (zeta 0.019/0.16/0.28
-    predicted, 0.013/0.050/0.035 true): piezo design warns that the measured out-of-band
-    residual changes them (to 0.013/0.043/0.033), and what is not warned about must be right."""
+    """The default design file on the burst test's model, every case within 10 % of the
+    truth's closed loop with the same gain. The voltage-limited cases (gains near 20 V/V) feel
+    the truth's modes above the band (1762, 2433 Hz ...): on the five identified modes alone
+    their modes 3-5 come out at 0.019/0.16/0.28 against the truth's 0.013/0.050/0.035; with the
+    measured out-of-band residual in the evaluation plant, within 4 %. No case is warned."""
     code, model = burst_identified
     assert code == 0
     out = tmp_path / "design"
     capsys.readouterr()
     assert main(["design", str(model), "--out", str(out)]) == 0
     warned = _warned_cases(capsys.readouterr().err)
-    assert warned == VOLTAGE_LIMITED, warned
+    assert not warned, warned
     _truth_closed_loop_check(out, truth, warned)
 
 
@@ -231,10 +229,10 @@ def test_workflow_on_the_truths_modes_predicts_the_truths_closed_loop(
 
 
 @pytest.mark.slow
-def test_truths_modes_warn_about_the_voltage_limited_cases(
+def test_truths_modes_predict_every_case_within_10_percent(
         truth_modes, recordings, truth, tmp_path, capsys):
-    """On the truth's own modes too, the voltage-limited cases rest on the modes above the band
-    (warned, and off by more than 10 %); every other case within 10 %."""
+    """On the truth's own modes (the extraction's errors left out) every case within 10 %,
+    the voltage-limited ones with the measured out-of-band residual."""
     model, out = tmp_path / "model.npz", tmp_path / "design"
     assert main(["identify", str(recordings["burst"]), "--beam", str(BEAM), *BAND,
                  "-o", str(model)]) == 0

@@ -11,6 +11,8 @@ mode_matching
     Closed-loop modes matched to open-loop modes by their eigenvectors.
 plots
     Figures: time histories (Figs. 5-8) and damping with and without control.
+residual
+    The modes above an identified model's band, put back as pseudo-modes (issue 11).
 simulation
     Initial-condition time histories of the open and closed loop (Figs. 5-8).
 tables
@@ -55,6 +57,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plot_response": "design.analysis.plots",
     "plot_tradeoff": "design.analysis.plots",
     "plot_virtual_sensing": "design.analysis.plots",
+    "RESIDUAL_ABOVE": "design.analysis.residual",
+    "Residual": "design.analysis.residual",
+    "model_residual": "design.analysis.residual",
+    "with_residual": "design.analysis.residual",
     "TimeResponse": "design.analysis.simulation",
     "compensator_response": "design.analysis.simulation",
     "default_time_step": "design.analysis.simulation",

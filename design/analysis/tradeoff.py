@@ -272,6 +272,7 @@ def tradeoff(
     designs: Sequence[str] = DESIGNS,
     W: np.ndarray | None = None,
     V: np.ndarray | None = None,
+    evaluation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> TradeOff:
     """Closed-loop damping against actuator voltage along ``R = rho R``.
 
@@ -299,6 +300,11 @@ def tradeoff(
     W, V : array_like, optional, keyword-only
         Process- and sensor-noise intensities of the LQG's Kalman filter (default ``W = X0``,
         the same statistics; ``V = 1e-6 I`` V^2 s, a filter much faster than the regulator).
+    evaluation : (Ae, Be, Ce), optional, keyword-only
+        The plant the static gains' closed-loop damping is evaluated on, its first states the
+        model's and the modes of the extra ones above the model's
+        (:func:`design.analysis.residual.with_residual`); default the model. The gains, the
+        voltages and the LQG stay on the model.
 
     Returns
     -------
@@ -349,8 +355,9 @@ def tradeoff(
                     G0 = None
                     continue
                 G0 = gains[d, k] = res.G
-                match = match_modes(A, A - B @ res.G @ C)
-                z, w_ = match.zeta, match.omega
+                Ae, Be, Ce = (A, B, C) if evaluation is None else evaluation
+                match = match_modes(Ae, Ae - Be @ res.G @ Ce)
+                z, w_ = match.zeta[:p], match.omega[:p]
                 volt = actuator_voltage(A - B @ res.G @ C, -res.G @ C, excitation,
                                         duration=duration)
                 J[d, k] = res.J

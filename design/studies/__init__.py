@@ -47,7 +47,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "case_table": "design.studies.study",
     "design_study": "design.studies.study",
     "gain_table": "design.studies.study",
-    "residual_closed_loop": "design.studies.study",
     "study_figures": "design.studies.study",
     "study_summary": "design.studies.study",
     "study_tables": "design.studies.study",

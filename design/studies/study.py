@@ -21,6 +21,7 @@ import pandas as pd
 from design.analysis.damping import lqg_damping_table
 from design.analysis.mode_matching import match_modes
 from design.analysis.plots import plot_damping, plot_response, plot_tradeoff
+from design.analysis.residual import model_residual, with_residual
 from design.analysis.simulation import (
     TimeResponse,
     initial_response,
@@ -55,7 +56,6 @@ __all__ = [
     "case_table",
     "design_study",
     "gain_table",
-    "residual_closed_loop",
     "study_figures",
     "study_summary",
     "study_tables",
@@ -115,6 +115,7 @@ def design_study(
     *,
     point: str | None = None,
     dt: float | None = None,
+    use_residual: bool = True,
 ) -> DesignStudy:
     """Design a gain for every case of ``design`` on ``model`` and analyse the closed loops.
 
@@ -129,6 +130,15 @@ def design_study(
     dt : float, optional, keyword-only
         Sample interval of the time histories (default: 20 samples per period of the fastest
         closed-loop mode).
+    use_residual : bool, keyword-only
+        Where ``piezo identify`` measured the residual of the modes above the model's band,
+        evaluate the closed loops (the static gains' damping in the tables and the trade-off,
+        the time histories) on the model with them put back as pseudo-modes
+        (:mod:`design.analysis.residual`: a strong collocated gain feels them); the gains, the
+        voltages and the LQG stay on the model's own modes, the design model (a design on the
+        pseudo-modes would trust their lumped phase, which the real modes above the band do
+        not have: on the lab example such a full gain destabilizes the truth). False:
+        everything on the model's modes.
 
     Raises
     ------
@@ -139,6 +149,7 @@ def design_study(
     plant = model.state_space()
     A, B, C = plant.A, plant.B, plant.C
     n, m, r = A.shape[0], B.shape[1], C.shape[0]
+    n_modes = n // 2
     point = response_point(model, point if point is not None else design.point)
     x0 = pluck_state(model, tip_label=point, deflection=design.tip_deflection)
     cases = tuple(resolve_case(c, n, m, r, source=design.source) for c in design.cases)
@@ -146,6 +157,11 @@ def design_study(
     excitation = np.outer(x0, x0)
     if spec is not None and spec.excitation == "X0":
         excitation = next(c for c in cases if c.name == spec.case).X0
+    # the evaluation plant: the modes above the band put back, as identify measured them
+    # (design.analysis.residual); the gains are designed on the model's own modes
+    residual = model_residual(model) if use_residual else None
+    Ae, Be, Ce = (A, B, C) if residual is None else with_residual(A, B, C, residual)
+    pad = _padding(Ae.shape[0] - n)
     unscaled = {c.name: c for c in cases}
     results: dict[str, OutputFeedbackResult] = {}
     limited: dict[str, dict] = {}
@@ -173,28 +189,31 @@ def design_study(
     cases = tuple(resolved)
     # modes matched by eigenvector: a case at high gain makes pairs overdamped, and matching by
     # rank in frequency (the paper's tables) would then shift every mode above them
-    damping = lqg_damping_table(A, B, C, {name: res.G for name, res in results.items()})
+    damping = lqg_damping_table(Ae, Be, Ce, {name: res.G for name, res in results.items()})
+    damping = damping.iloc[:n_modes]  # the pseudo-modes, above every mode, are not reported
     recovery_labels = model.recovery_labels or ()  # a tuple once the model is constructed
-    Z = model.recovery_outputs(quantity="velocity")[[recovery_labels.index(point)]]
+    Z = pad(model.recovery_outputs(quantity="velocity")[[recovery_labels.index(point)]],
+            rows=False)
     if dt is None:
-        dt = min(_step(A - B @ res.G @ C) for res in results.values())
-        dt = min(dt, _step(A))
+        dt = min(_step(Ae - Be @ res.G @ Ce) for res in results.values())
+        dt = min(dt, _step(Ae))
     gains = {"no control": None, **{name: res.G for name, res in results.items()}}
     responses = {
-        name: initial_response(A, B, C, G, x0, duration=design.duration, dt=dt, Z=Z,
+        name: initial_response(Ae, Be, Ce, G, pad(x0), duration=design.duration, dt=dt, Z=Z,
                                z_labels=(f"{point} velocity [m/s]",))
         for name, G in gains.items()
     }
     voltages = {name: actuator_voltage(A - B @ res.G @ C, -res.G @ C, excitation,
                                        duration=design.duration)
                 for name, res in results.items()}
-    zeta_matched = {name: match_modes(A, A - B @ res.G @ C).zeta
+    zeta_matched = {name: match_modes(Ae, Ae - Be @ res.G @ Ce).zeta[:n_modes]
                     for name, res in results.items()}
     trade, limits = None, None
     if spec is not None:
         base = unscaled[spec.case]
         trade = tradeoff(A, B, C, base.Q, base.R, base.X0, excitation=excitation,
-                         duration=design.duration)
+                         duration=design.duration,
+                         evaluation=None if residual is None else (Ae, Be, Ce))
         limits = limits_table(trade, limit=spec.voltage_limit)
     record = {
         "producer": "piezo design",
@@ -206,6 +225,14 @@ def design_study(
         "initial state": f"pluck: static {design.tip_deflection:g} m {point} deflection, "
                          "from rest",
         "point": point,
+        "out-of-band residual": (
+            None if residual is None else
+            {"D1 [V s/V]": residual.D1.tolist(), "pseudo-modes": residual.n_pseudo,
+             "at [Hz]": residual.omega / (2 * np.pi), "zeta [-]": residual.zeta,
+             "note": "gains, voltages and the LQG on the model's modes (the design model); "
+                     "the static gains' closed-loop damping (tables, trade-off) and the time "
+                     "histories on them with pseudo-modes for the modes above the band (the "
+                     "evaluation plant)"}),
         "cases": {
             name: {"J": res.J, "converged": res.converged, "iterations": res.iterations,
                    "lyapunov_solves": res.lyapunov_solves, "G [V/V]": res.G.tolist(),
@@ -225,6 +252,18 @@ def design_study(
                        record=record, point=point, voltages=voltages, tradeoff=trade,
                        limits=limits, voltage_limit=None if spec is None else spec.voltage_limit,
                        zeta_matched=zeta_matched)
+
+
+def _padding(k: int):
+    """Zero-pad a state vector, or (rows=False) the columns of an output matrix, by ``k``
+    pseudo-states (they start at rest and no recovery row reads them)."""
+    def pad(x: np.ndarray, *, rows: bool = True) -> np.ndarray:
+        if k == 0:
+            return x
+        if x.ndim == 1:
+            return np.concatenate([x, np.zeros(k)])
+        return np.hstack([x, np.zeros((x.shape[0], k))])
+    return pad
 
 
 def _step(Ac: np.ndarray) -> float:
@@ -437,85 +476,5 @@ def band_warnings(study: DesignStudy, model: StructuralModel) -> tuple[str, ...]
             out.append(f"case {case}: the closed loop moves {where}, outside {lo:g}-{hi:g} Hz, "
                        "the band in which the identified model is trustworthy (the test did "
                        "not measure it there): the prediction there is an extrapolation")
-        else:
-            out += _residual_warning(study, model, case)
     return tuple(out)
 
-
-# how far above the band the residual's pseudo-modes sit, and the largest relative change of a
-# mode's closed-loop zeta that the measured residual may make before the prediction is said to
-# rest on the modes above the band (issue 11's 10 %)
-_RESIDUAL_ABOVE = 4.0
-_RESIDUAL_RTOL = 0.10
-
-
-def residual_closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, G: np.ndarray,
-                         D1: np.ndarray, *, omega: float) -> np.ndarray:
-    """Closed-loop eigenvalues of ``u = -G y`` with the modes above the band put back.
-
-    The modes above a model's band add ``j w D1`` to its rate outputs' FRFs below them (the
-    measured upper residual); here they are pseudo-modes at ``omega`` [rad/s] (undamped,
-    ``D1 = U S V^T``: input rows ``omega sqrt(S) V^T``, output columns ``omega U sqrt(S)``),
-    which add ``s omega^2 D1 / (s^2 + omega^2)``, ``s D1`` well below ``omega``.
-
-    Parameters
-    ----------
-    A, B, C : (n, n), (n, m), (r, n) ndarray
-        The model (Eqs. 50-52).
-    G : (m, r) ndarray
-        Output-feedback gain.
-    D1 : (r, m) ndarray
-        Upper residual of the outputs per input [s] (``piezo identify``'s
-        ``"out-of-band residual"``).
-    omega : float, keyword-only
-        Frequency of the pseudo-modes [rad/s], above the band.
-
-    Returns
-    -------
-    (n + 2 k,) ndarray of complex
-        Eigenvalues of the augmented closed loop (``k`` the rank of ``D1``).
-    """
-    U, sv, Vh = np.linalg.svd(D1, full_matrices=False)
-    keep = sv > sv.max() * 1e-12 if sv.size else sv > 0
-    k = int(keep.sum())
-    root = np.sqrt(sv[keep])
-    n = A.shape[0]
-    Aa = np.zeros((n + 2 * k, n + 2 * k))
-    Aa[:n, :n] = A
-    Aa[n:n + k, n + k:] = np.eye(k)
-    Aa[n + k:, n:n + k] = -omega**2 * np.eye(k)
-    Ba = np.vstack([B, np.zeros((k, B.shape[1])), omega * root[:, None] * Vh[keep]])
-    Ca = np.hstack([C, np.zeros((C.shape[0], k)), omega * U[:, keep] * root[None, :]])
-    return np.linalg.eigvals(Aa - Ba @ G @ Ca)
-
-
-def _residual_warning(study: DesignStudy, model: StructuralModel, case: str) -> list[str]:
-    """A case whose predicted closed-loop damping the measured out-of-band residual changes by
-    more than ``_RESIDUAL_RTOL`` (modes numbered from 1)."""
-    residual = (model.provenance or {}).get("out-of-band residual")
-    if not residual or list(residual["sensors"]) != list(model.sensor_labels or ()) \
-            or list(residual["actuators"]) != list(model.actuator_labels or ()):
-        return []
-    plant = model.state_space()
-    G = np.asarray(study.results[case].G, dtype=float)
-    top = 2 * np.pi * float(residual["band [Hz]"][1]) * _RESIDUAL_ABOVE
-    lam = residual_closed_loop(plant.A, plant.B, plant.C, G, np.asarray(residual["D1 [V s/V]"]),
-                               omega=top)
-    lam = lam[lam.imag > 0]
-    omega = np.asarray(study.damping[(case, "omega [rad/s]")], dtype=float)
-    zeta = np.asarray(study.damping[(case, "zeta [-]")], dtype=float)
-    changed = []
-    for mode, w, z in zip(study.damping.index, omega, zeta, strict=True):
-        if lam.size == 0 or not z > 0:
-            continue
-        pred = -w * z + 1j * w * np.sqrt(max(1 - z * z, 0.0))
-        near = lam[int(np.argmin(np.abs(lam - pred)))]
-        z_res = -near.real / abs(near)
-        if abs(z_res / z - 1) > _RESIDUAL_RTOL:
-            changed.append(f"mode {int(mode)} {z:.3g} -> {z_res:.3g}")
-    if not changed:
-        return []
-    return [f"case {case}: its closed loop rests on the modes above the band: with the "
-            f"measured out-of-band residual of the sensors (`piezo identify`), zeta "
-            f"{', '.join(changed)}; the prediction there is not trustworthy (a lower gain, "
-            "or a model identified over a wider band)"]

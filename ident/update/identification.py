@@ -39,6 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
+import scipy.linalg
 
 from ident.fe.beam import build_fe, build_model, retained_dofs
 from ident.fe.description import load_description
@@ -64,6 +65,9 @@ __all__ = ["IDENTIFY_REDUCTIONS", "Identification", "identification_report", "id
 IDENTIFY_REDUCTIONS = ("guyan", "serep", "none", "auto")
 # half-width (ratio) of the band around a mode in which its residues at every response are fitted
 _LOCAL_BAND = 1.5
+# damping ratio of the pseudo-mode that stands for the modes above the band in the fit of the
+# out-of-band residual (small: its static part is what is kept)
+_PSEUDO_DAMPING = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -440,11 +444,15 @@ def identify(
     if scaling is not None:
         fit = fit_to_residues(scaling.model, _residues_at(frf_all, raw, parts, spans,
                                                           use, rec_path.name))
-        residual = _out_of_band_residual(frf_all, raw, spans, a_priori)
+        residual = _out_of_band_residual(frf_all, raw, spans, fit.model)
         if residual is not None:
             provenance = fit.model.provenance_dict()
             provenance["out-of-band residual"] = residual
             fit = replace(fit, model=fit.model.replace(provenance=provenance))
+            if not residual["used"]:
+                notes.append(f"the piezo sensors' out-of-band residual is not used: "
+                             f"{residual['why not used']}; a design's closed loop is "
+                             "evaluated on the identified modes alone")
     actuators = set(a_priori.actuator_labels or ())
     if scaling is not None and not actuators & set(modes.input_labels or ()):
         # the force residues fix the modal masses; what the actuators do to each mode is then
@@ -466,12 +474,16 @@ def _out_of_band_residual(frf: FRFData, raw: ModalResult,
                           spans: Sequence[tuple[float | None, float | None]],
                           model: StructuralModel) -> dict[str, Any] | None:
     """What the modes above the band add to the piezo sensors' FRFs from the actuators: the
-    upper residual ``H(w) ~ j w D1`` of a rate output (LSFD over the highest band with its
-    poles, :func:`ident.modal.extraction.lsfd`), ``D1`` (sensors x actuators) in V s/V.
+    upper residual ``H(w) ~ j w D1`` of a rate output, ``D1`` (sensors x actuators) in V s/V,
+    beyond what the model's own modes above the band give.
 
-    A collocated loop's zeros, and with them how far a strong gain can move a mode, depend on
-    it; ``piezo design`` checks each case's closed loop against it. None where the FRFs lack
-    the sensors or the actuators in V."""
+    A collocated loop's zeros, and with them how far a strong gain moves a mode, depend on it.
+    It is fitted over the highest band by LSFD at the band's poles with the lower and upper
+    residual terms (:func:`ident.modal.extraction.lsfd`) and one pseudo-mode above the band,
+    whose frequency is the one (of 1.05 to 4 times the band's top) that fits the FRFs best: the
+    next mode above a band bends the FRFs near its top more than an upper residual term can
+    follow. ``D1`` is the pseudo-mode's static part plus the upper residual term.
+    None where the FRFs lack the sensors or the actuators in V."""
     sensors = [o for o, d, u in zip(frf.outputs or (), frf.output_dofs or (),
                                     frf.output_units or (), strict=True)
                if d in (model.sensor_labels or ()) and u in ("V", "mV")]
@@ -485,16 +497,50 @@ def _out_of_band_residual(frf: FRFData, raw: ModalResult,
     lo_f = lo if lo is not None else float(sub.f[1])
     hi_f = hi if hi is not None else float(sub.f[-1])
     f = np.abs(raw.lam) / (2 * np.pi)
-    d = lsfd(sub, raw.lam[(f >= lo_f) & (f <= hi_f)], fmin=lo_f, fmax=hi_f)
-    # the p = 1 term c_1 (j w / w_c): D1 = c_1 / w_c, in the FRFs' units, then SI
-    D1 = d["residuals"][3][:, actuators] / d["omega_c"]
+    lam = raw.lam[(f >= lo_f) & (f <= hi_f)]
+    best = None
+    for ratio in np.geomspace(1.05, 4.0, 28):
+        w_p = 2 * np.pi * hi_f * ratio
+        d = lsfd(sub, np.append(lam, w_p * (-_PSEUDO_DAMPING + 1j)), fmin=lo_f, fmax=hi_f)
+        if best is None or d["fit_error"] < best[1]["fit_error"]:
+            best = (w_p, d)
+    if best is None:  # the grid is not empty
+        raise TypeError("no pseudo-mode frequency tried")
+    w_p, d = best
+    # residue R of an undamped pseudo-mode at a rate output: R = S / 2, H = j w S / (w_p^2 - w^2)
+    D1 = 2 * d["R"][-1].real / w_p**2 + d["residuals"][3] / d["omega_c"]
+    D1 = D1[:, actuators]
     out_si = np.array([_RESPONSE_UNITS[u][0] for u in sub.output_units or ()])
     in_si = np.array([_REFERENCE_UNITS[(frf.input_units or ())[i]] for i in actuators])
     D1 = D1 * out_si[:, None] / in_si[None, :]
-    return {"D1 [V s/V]": D1.tolist(),
-            "sensors": [(sub.output_dofs or ())[k] for k in range(len(sensors))],
-            "actuators": [(frf.inputs or ())[i] for i in actuators],
-            "band [Hz]": [lo_f, hi_f]}
+    # the model's own modes above the band already give their part
+    labels = [(sub.output_dofs or ())[k] for k in range(len(sensors))]
+    names = [(frf.inputs or ())[i] for i in actuators]
+    rows = [list(model.sensor_labels or ()).index(o) for o in labels]
+    cols = [list(model.actuator_labels or ()).index(a) for a in names]
+    w2, Phi = scipy.linalg.eigh(model.K, model.M)
+    static = [np.outer(model.K_s[rows] @ Phi[:, k], -(Phi[:, k] @ model.K_D[:, cols])) / w2[k]
+              for k in range(w2.size)]
+    above = np.sqrt(np.abs(w2)) > 2 * np.pi * hi_f
+    for k in np.flatnonzero(above):
+        D1 -= static[k]
+    # modes add to a collocated pair's loop with one sign (the sign of every mode's own static
+    # part); a residual of the other sign is not modes above the band (an anti-aliasing
+    # filter's roll-off near the band's top, a sensor circuit) and is not used
+    diag = [np.array([P[i, i] for P in static]) for i in range(min(D1.shape))]
+    collocated = all(np.all(v > 0) or np.all(v < 0) for v in diag)
+    physical = collocated and all(np.sign(D1[i, i]) == np.sign(v[0])
+                                  for i, v in enumerate(diag))
+    record: dict[str, Any] = {
+        "D1 [V s/V]": D1.tolist(), "sensors": labels, "actuators": names,
+        "band [Hz]": [lo_f, hi_f], "pseudo-mode [Hz]": w_p / (2 * np.pi),
+        "fit error [-]": float(d["fit_error"]), "used": bool(physical)}
+    if not physical:
+        record["why not used"] = (
+            "the sensors and actuators are not collocated pairs (the modes' static parts "
+            "change sign)" if not collocated else
+            "its diagonal has the opposite sign of every mode's: not modes above the band")
+    return record
 
 
 def _residues_at(frf: FRFData, raw: ModalResult, parts: Sequence[ModalResult],

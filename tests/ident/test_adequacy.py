@@ -108,12 +108,14 @@ def test_auto_reduction_takes_serep_when_guyan_is_refused(data_dir, monkeypatch)
     rec = data_dir / "recording" / "paper_beam_test.mcap"
     beam = data_dir / "beam" / "paper_beam.toml"
     result = identification.identify(rec, beam, fmin=10, fmax=3900, reduction="auto")
-    assert len(result.notes) == 1
-    assert result.notes[0].startswith(
+    # the other note: the paper recording's out-of-band residual is not used (its sign)
+    notes = [note for note in result.notes if note.startswith("reduction auto")]
+    assert len(notes) == 1, result.notes
+    assert notes[0].startswith(
         "reduction auto: Guyan onto the 5 rotations of the description's mesh: refused for the "
         "test: mesh refined to max_element_length = "), result.notes
-    assert result.notes[0].endswith("then SEREP onto the rotations of its 5 key nodes (ends, "
-                                    "segment joints, patch edges) used instead"), result.notes
+    assert notes[0].endswith("then SEREP onto the rotations of its 5 key nodes (ends, "
+                             "segment joints, patch edges) used instead"), result.notes
     assert result.model.provenance["extraction"]["reduction"] == "serep"
     assert result.model.provenance["a priori"]["retained"] == "key rotations"
     assert "Note: reduction auto: Guyan onto" in identification.identification_report(result)
