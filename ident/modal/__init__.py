@@ -39,6 +39,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "era": "ident.modal.extraction",
     "extract_modes": "ident.modal.extraction",
     "impulse_response": "ident.modal.extraction",
+    "local_lsfd": "ident.modal.extraction",
     "lscf": "ident.modal.extraction",
     "lscf_diagram": "ident.modal.extraction",
     "lsfd": "ident.modal.extraction",

@@ -59,6 +59,7 @@ __all__ = [
     "era",
     "extract_modes",
     "impulse_response",
+    "local_lsfd",
     "lscf",
     "lscf_diagram",
     "lsfd",
@@ -783,6 +784,70 @@ def lsfd(
             "fit_error": fit_error,
             "residuals": coef[2 * N:].reshape(-1, l, m) if residuals else None,
             "omega_c": 0.5 * (band.omega[0] + band.omega[-1])}
+
+
+#: half-width (a ratio) of the band around each mode in which :func:`local_lsfd` fits it
+LOCAL_BAND = 1.5
+
+
+def local_lsfd(
+    frf: FRFData,
+    lam: np.ndarray,
+    *,
+    fmin: float | None = None,
+    fmax: float | None = None,
+    ratio: float = LOCAL_BAND,
+) -> dict[str, Any]:
+    """:func:`lsfd` mode by mode, each over the lines from ``f / ratio`` to ``ratio f``.
+
+    Over a wide band (5-1500 Hz: a factor 300) the five residual terms of one fit cannot follow
+    the FRFs at both ends, and a mode near the lower edge takes up what they leave: on the lab
+    example (``data/lab_example``) one fit over 5-1500 Hz gave the first mode (21.85 Hz) a
+    shape with a MAC of 0.90 against the same mode's fitted in 5-300 Hz. Here each mode's
+    residues come from its own band (with every pole found in it and its own residual terms),
+    widened by ``ratio`` again where it holds too few lines. :func:`ident.update.identify`
+    fits the responses the extraction did not use this way.
+
+    Parameters
+    ----------
+    frf : FRFData
+    lam : (N,) array_like of complex
+        Poles [1/s] (window decay removed, as for :func:`lsfd`).
+    fmin, fmax : float, optional, keyword-only
+        The band no local band leaves [Hz].
+    ratio : float, keyword-only
+        Half-width of each mode's band, > 1.
+
+    Returns
+    -------
+    dict
+        As :func:`lsfd`, ``fit_error`` the largest of the local fits'.
+    """
+    lam = as_float_array(lam, "lam", ndim=1, allow_complex=True).astype(complex)
+    if not ratio > 1:
+        raise InputError(f"ratio must be > 1, got {ratio}")
+    lo = float(frf.f[1] if frf.f[0] <= 0 else frf.f[0]) if fmin is None else fmin
+    hi = float(frf.f[-1]) if fmax is None else fmax
+    f_all = np.abs(lam) / (2 * np.pi)
+    _, l, m = frf.H.shape
+    R = np.zeros((lam.size, l, m), complex)
+    errors = []
+    for k, f in enumerate(f_all):
+        w = ratio
+        while True:
+            a, b = max(f / w, lo), min(f * w, hi)
+            near = np.flatnonzero((f_all >= a) & (f_all <= b))
+            lines = np.count_nonzero((frf.f >= a) & (frf.f <= b))
+            if 2 * lines >= 2 * 2 * near.size + 5 or (a <= lo and b >= hi):
+                break
+            w *= ratio
+        d = lsfd(frf, lam[near], fmin=a, fmax=b)
+        R[k] = d["R"][int(np.flatnonzero(near == k)[0])]
+        errors.append(d["fit_error"])
+    phi, L, err = _rank_one(R)
+    phi, L_norm = _normalize(phi, L)
+    return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
+            "fit_error": float(max(errors)) if errors else float("nan")}
 
 
 def _lsfd_design(omega: np.ndarray, lam_w: np.ndarray, residuals: bool) -> np.ndarray:

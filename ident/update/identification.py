@@ -49,7 +49,7 @@ from ident.foundation.provenance import file_sha256, package_version
 from ident.foundation.validation import check_choice
 from ident.modal.automatic import automatic_modes
 from ident.modal.expansion import coordinates_from_outputs
-from ident.modal.extraction import lsfd, real_normal_shapes
+from ident.modal.extraction import local_lsfd, lsfd, real_normal_shapes
 from ident.modal.frf import describe_estimation, frf_from_recording
 from ident.modal.scaling import ModalScaling, ResidueFit, fit_to_residues, scale_to_residues
 from ident.recording.datasets import FRFData, ModalResult
@@ -63,8 +63,6 @@ __all__ = ["IDENTIFY_REDUCTIONS", "Identification", "identification_report", "id
 #: ``"auto"`` (Guyan; where the adequacy check refuses it, SEREP onto the key nodes' rotations
 #: of a converged mesh, then SEREP onto every rotation of the description's mesh).
 IDENTIFY_REDUCTIONS = ("guyan", "serep", "none", "auto")
-# half-width (ratio) of the band around a mode in which its residues at every response are fitted
-_LOCAL_BAND = 1.5
 # damping ratio of the pseudo-mode that stands for the modes above the band in the fit of the
 # out-of-band residual (small: its static part is what is kept)
 _PSEUDO_DAMPING = 1e-3
@@ -549,28 +547,23 @@ def _residues_at(frf: FRFData, raw: ModalResult, parts: Sequence[ModalResult],
     """The modes ``raw`` extracted from the responses ``used`` of ``frf``, with their shapes at
     the other responses of ``frf`` too, in SI rates.
 
-    The other responses' residues come from LSFD at the extracted poles, mode by mode over the
-    lines from ``f / 1.5`` to ``1.5 f`` within its band (with the poles found there), where its
-    lower and upper residuals stay local; their shapes are the least-squares fit of those
-    residues for the extraction's participation factors ``L`` (``R_r = phi_r L_r^T``)."""
+    The other responses' residues come from LSFD at the extracted poles, mode by mode within
+    its band (:func:`ident.modal.extraction.local_lsfd`, as the extraction's own shapes); their
+    shapes are the least-squares fit of those residues for the extraction's participation
+    factors ``L`` (``R_r = phi_r L_r^T``)."""
     extra = [o for o in (frf.outputs or ()) if o not in used]
     phi, dofs = raw.phi, tuple(raw.dof_labels or ())
     if extra and raw.L is not None:
         other = frf.select_outputs(extra)
-        f_all = np.abs(raw.lam) / (2 * np.pi)
         phi_extra = np.zeros((len(extra), raw.lam.size), complex)
-        r = 0
         for part, (lo, hi) in zip(parts, spans, strict=True):
-            for lam in part.lam:
-                f = abs(lam) / (2 * np.pi)
-                a = max(f / _LOCAL_BAND, lo if lo is not None else float(other.f[1]))
-                b = min(f * _LOCAL_BAND, hi if hi is not None else float(other.f[-1]))
-                near = raw.lam[(f_all >= a) & (f_all <= b)]
-                d = lsfd(other, near, fmin=a, fmax=b)
-                R = d["R"][int(np.argmin(np.abs(near - lam)))]
+            if part.lam.size == 0:
+                continue
+            R = local_lsfd(other, part.lam, fmin=lo, fmax=hi)["R"]
+            for lam, R_r in zip(part.lam, R, strict=True):
+                r = int(np.argmin(np.abs(raw.lam - lam)))
                 L = raw.L[r]
-                phi_extra[:, r] = R @ L.conj() / np.vdot(L, L).real
-                r += 1
+                phi_extra[:, r] = R_r @ L.conj() / np.vdot(L, L).real
         phi = np.vstack([phi, phi_extra])
         dofs = dofs + tuple(other.output_dofs or ())
     units = tuple(frf.select_outputs([*used, *extra]).output_units or ())
