@@ -21,6 +21,9 @@ piezo
     damping.
 reduction
     Reduction of a second-order model to retained coordinates: Guyan (Eq. 40) and SEREP.
+refinement
+    Rayleigh-Ritz refinement of beam modes from element strain energies (round-off of fine
+    meshes).
 """
 
 from ident.foundation.lazy import lazy_exports
@@ -31,6 +34,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "PATCH_COLUMNS": "ident.fe.beam",
     "PatchPlacement": "ident.fe.beam",
     "REDUCTIONS": "ident.fe.beam",
+    "REFINED_ROUNDOFF_ELEMENTS": "ident.fe.beam",
     "RETAINED": "ident.fe.beam",
     "ROUNDOFF_ELEMENTS": "ident.fe.beam",
     "beam_element_mass": "ident.fe.beam",
@@ -90,7 +94,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "ReductionError": "ident.fe.reduction",
     "SingularStiffnessError": "ident.fe.reduction",
     "guyan": "ident.fe.reduction",
+    "guyan_expansion": "ident.fe.reduction",
     "guyan_modes": "ident.fe.reduction",
     "normal_modes": "ident.fe.reduction",
     "serep": "ident.fe.reduction",
+    "element_strains": "ident.fe.refinement",
+    "rayleigh_ritz": "ident.fe.refinement",
 })

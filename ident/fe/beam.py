@@ -47,10 +47,12 @@ from ident.fe.reduction import (
     NormalModes,
     ReductionError,
     guyan,
+    guyan_expansion,
     guyan_modes,
     normal_modes,
     serep,
 )
+from ident.fe.refinement import rayleigh_ritz
 from ident.foundation.errors import InputError
 from ident.foundation.limits import check_size
 from ident.foundation.provenance import provenance_record
@@ -62,6 +64,7 @@ if TYPE_CHECKING:
 __all__ = [
     "PATCH_COLUMNS",
     "REDUCTIONS",
+    "REFINED_ROUNDOFF_ELEMENTS",
     "RETAINED",
     "ROUNDOFF_ELEMENTS",
     "BeamFE",
@@ -101,13 +104,24 @@ SPARSE_MODES_ABOVE = 100
 
 
 # Round-off: the stiffness of a fourth-order operator has a condition number ~ N^4, and the
-# eigensolvers' backward error moves the first frequency by about 2e-17 N^4 (relative; measured
-# 1.6e-5 at 1,000 elements, 4e-2 at 5,000 and, no longer growing, at 10,000), while the
-# discretization error of the Hermite element falls as h^4. Measured on the paper's cantilever
-# (benchmarks/bench_beam.py, docs/beam-description.md): round-off overtakes the discretization
-# error of the first frequency at 70-100 elements and of the fourth and fifth at about 500;
-# beyond ROUNDOFF_ELEMENTS a finer mesh makes every one of the first five less accurate.
+# rounding of the assembled stiffness alone moves the first eigenvalue by about ROUNDOFF_REL N^4
+# (relative; measured 1e-5 to 5e-5 at 1,000 elements, 4e-2 at 5,000, 4e-2 to 8e-2 at 10,000),
+# whatever the eigensolver, while the discretization error of the Hermite element falls as h^4.
+# Measured on the paper's cantilever (benchmarks/bench_beam.py, docs/beam-description.md):
+# round-off overtakes the discretization error of the first frequency at 70-100 elements and of
+# the fourth and fifth at about 500; beyond ROUNDOFF_ELEMENTS a finer mesh makes every one of the
+# first five eigenvalues of the assembled matrices less accurate (build_model's model).
 ROUNDOFF_ELEMENTS = 600
+ROUNDOFF_REL = 2e-17
+# The frequencies refined from element strain energies (model_modes, ident.fe.refinement): the
+# Ritz values are second order in the eigenvectors' error, so their round-off grows as N^8,
+# about REFINED_ROUNDOFF_REL (N / 10^4)^8 on the first frequency (1e-13 up to 2,000 elements,
+# 2e-11 at 4,000, 6e-10 at 5,000, 1e-7 at 10,000); it overtakes the discretization error of the
+# first frequency at 500-1,000 elements (both below 1e-13 there) and of the fifth at 3,000-4,000:
+# beyond REFINED_ROUNDOFF_ELEMENTS a finer mesh makes every one of the first five refined
+# frequencies less accurate.
+REFINED_ROUNDOFF_ELEMENTS = 4000
+REFINED_ROUNDOFF_REL = 1e-7
 
 
 class MeshRoundoffWarning(UserWarning):
@@ -488,14 +502,6 @@ def build_fe(description: BeamDescription) -> BeamFE:
     d = description
     _check_mesh(d, dense=False)
     x = _mesh_nodes(d)
-    n_eq = equivalent_elements(x)
-    if n_eq > ROUNDOFF_ELEMENTS:
-        warnings.warn(MeshRoundoffWarning(
-            f"{d.source or 'description'}: mesh.max_element_length: the mesh is as fine as "
-            f"{n_eq:.0f} equal elements, beyond the {ROUNDOFF_ELEMENTS} where round-off "
-            f"overtakes discretization error (round-off alone moves the first frequency by "
-            f"the order of {min(2e-17 * n_eq**4, 0.05):.0e}, relative; "
-            "docs/beam-description.md): a coarser mesh is more accurate"), stacklevel=2)
     n_nodes = x.size
     n_el = n_nodes - 1
     element_nodes = np.stack([np.arange(n_el), np.arange(1, n_el + 1)], axis=1)
@@ -603,6 +609,31 @@ def build_fe(description: BeamDescription) -> BeamFE:
         sensor_labels=tuple(_channel(p, "sensor") for p in d.sensors),
         actuator_labels=tuple(_channel(p, "actuator") for p in d.actuators),
     )
+
+
+def _warn_roundoff(fe: BeamFE, *, refined: bool, stacklevel: int) -> None:
+    """Warn (MeshRoundoffWarning) where round-off overtakes discretization error.
+
+    ``refined``: in the modes refined from element energies (:func:`model_modes`); else in the
+    assembled matrices and the eigenvalues computed from them (:func:`build_model`).
+    """
+    n_eq = equivalent_elements(fe.x)
+    limit = REFINED_ROUNDOFF_ELEMENTS if refined else ROUNDOFF_ELEMENTS
+    if n_eq <= limit:
+        return
+    d = fe.description
+    if refined:
+        what = "in the frequencies refined from element energies"
+        size = min(REFINED_ROUNDOFF_REL * (n_eq / 1e4) ** 8, 0.05)
+    else:
+        what = "in the assembled matrices"
+        size = min(ROUNDOFF_REL * n_eq**4, 0.05)
+    warnings.warn(MeshRoundoffWarning(
+        f"{d.source or 'description'}: mesh.max_element_length: the mesh is as fine as "
+        f"{n_eq:.0f} equal elements, beyond the {limit} where round-off overtakes "
+        f"discretization error {what} (round-off alone moves the first frequency by the order "
+        f"of {size:.0e}, relative; docs/beam-description.md): a coarser mesh is more accurate"),
+        stacklevel=stacklevel + 1)
 
 
 def _channel(patch: Patch, role: str) -> str:
@@ -807,6 +838,7 @@ def build_model(
         raise InputError("retained applies to reduction='guyan' or 'serep' only")
     _check_mesh(description, dense=True)
     fe = build_fe(description)
+    _warn_roundoff(fe, refined=False, stacklevel=2)
     T, (M_r, _, K_r, K_s, K_D, R), kept = _reduce(fe, reduction, n_modes, retained)
     C_r = _damping(description, M_r, K_r)
     recovery = np.vstack([T, R])
@@ -881,7 +913,7 @@ def _reduce(fe: BeamFE, reduction: Reduction, n_modes: int | None,
 
 def model_modes(
     fe: BeamFE, *, reduction: Reduction = "guyan", n_modes: int,
-    retained: Retained = "rotations",
+    retained: Retained = "rotations", refine: bool = True,
 ) -> NormalModes:
     """The lowest undamped modes of the model :func:`build_model` makes, without making it.
 
@@ -894,6 +926,11 @@ def model_modes(
         How many modes, at most the model's DOFs.
     retained : {"rotations", "key rotations"}, keyword-only
         As for :func:`build_model`.
+    refine : bool, keyword-only
+        Refine the modes by Rayleigh-Ritz with the stiffness as element strain energies
+        (:func:`~ident.fe.refinement.rayleigh_ritz`, on the modes expanded to the physical DOFs):
+        free of the round-off of the assembled stiffness (relative ``2e-17 N^4`` on the first
+        frequency of N elements), at a cost linear in N. ``False``: the eigensolver's values.
 
     Returns
     -------
@@ -904,6 +941,13 @@ def model_modes(
         :func:`~ident.fe.reduction.guyan_modes` for Guyan, ``eigsh`` of the full model for
         ``none`` and SEREP (whose reduced model has the full model's first modes exactly, with
         shapes ``phi`` at the rotations).
+
+    Warns
+    -----
+    MeshRoundoffWarning
+        The mesh is finer than where round-off overtakes discretization error in the modes
+        returned: :data:`REFINED_ROUNDOFF_ELEMENTS` equivalent elements refined,
+        :data:`ROUNDOFF_ELEMENTS` unrefined.
 
     Raises
     ------
@@ -918,14 +962,22 @@ def model_modes(
     if isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer)) or not (
             1 <= n_modes <= n_model):
         raise InputError(f"n_modes must be in 1..{n_model} (the model's DOFs), got {n_modes!r}")
+    _warn_roundoff(fe, refined=refine, stacklevel=2)
     if fe.n_dof <= SPARSE_MODES_ABOVE or 3 * n_modes >= n_model:
-        _, (M_r, _, K_r, *_), _ = _reduce(fe, reduction, None, retained)
-        return normal_modes(M_r, K_r, n_modes=n_modes)
+        T, (M_r, _, K_r, *_), _ = _reduce(fe, reduction, None, retained)
+        modes = normal_modes(M_r, K_r, n_modes=n_modes)
+        return rayleigh_ritz(fe, T @ modes.phi, modes.phi) if refine else modes
     M, K = fe.assemble(sparse=True)
     try:
         if reduction == "guyan":
-            return guyan_modes(M, K, retained=retained_at, n_modes=n_modes, sigma=fe.shift())
+            modes = guyan_modes(M, K, retained=retained_at, n_modes=n_modes, sigma=fe.shift())
+            if not refine:
+                return modes
+            return rayleigh_ritz(fe, guyan_expansion(K, retained=retained_at, x=modes.phi),
+                                 modes.phi)
         modes = normal_modes(M, K, n_modes=n_modes, sigma=fe.shift())
+        if refine:
+            modes = rayleigh_ritz(fe, modes.phi)
         if reduction == "none":
             return modes
         phi_r = modes.phi[retained_at]

@@ -52,6 +52,7 @@ __all__ = [
     "ReductionError",
     "SingularStiffnessError",
     "guyan",
+    "guyan_expansion",
     "guyan_modes",
     "normal_modes",
     "serep",
@@ -424,6 +425,60 @@ def _omitted_solver(K: Any, omitted: np.ndarray) -> Any:
     return solve
 
 
+def _guyan_maps(Ks: scipy.sparse.csc_array, idx: np.ndarray) -> tuple[Any, Any]:
+    """``(x -> T x, y -> T^T y)`` of the Guyan ``T`` on sparse factors, T never formed."""
+    n = Ks.shape[0]
+    omitted = np.setdiff1d(np.arange(n), idx)
+    K_or = scipy.sparse.csr_array(Ks[omitted][:, idx])
+    solve_oo = _omitted_solver(Ks, omitted) if omitted.size else None
+
+    def expand(x: np.ndarray) -> np.ndarray:  # q = T x
+        q = np.zeros((n, *x.shape[1:]))
+        q[idx] = x
+        if solve_oo is not None:
+            q[omitted] = -solve_oo(K_or @ x)
+        return q
+
+    def project(y: np.ndarray) -> np.ndarray:  # T^T y (K_oo symmetric)
+        out = y[idx]
+        if solve_oo is not None:
+            out = out - K_or.T @ solve_oo(y[omitted])
+        return out
+
+    return expand, project
+
+
+def guyan_expansion(
+    K: np.ndarray | _SparseMatrix, *, retained: Sequence[int] | np.ndarray, x: np.ndarray
+) -> np.ndarray:
+    """``T x`` for the Guyan ``T = [I; -K_oo^-1 K_or]``, on a sparse factor of ``K_oo``.
+
+    Parameters
+    ----------
+    K : (n, n) array_like or scipy.sparse matrix
+        Full-model stiffness.
+    retained : sequence of int, keyword-only
+        The DOFs kept, as for :func:`guyan`.
+    x : (n_r,) or (n_r, k) array_like, keyword-only
+        Vectors in the retained coordinates (e.g. :func:`guyan_modes`' ``phi``).
+
+    Returns
+    -------
+    (n,) or (n, k) ndarray
+        The full-model vectors: ``x`` at the retained DOFs, the static condensation
+        ``-K_oo^-1 K_or x`` at the omitted ones.
+
+    Raises
+    ------
+    SingularStiffnessError
+        As for :func:`guyan`.
+    """
+    Ks = _sparse_symmetric(K, "K")
+    idx = _retained(retained, Ks.shape[0])
+    x = as_float_array(x, "x", shape=(idx.size,) if np.ndim(x) == 1 else (idx.size, None))
+    return _guyan_maps(Ks, idx)[0](x)
+
+
 def guyan_modes(
     M: np.ndarray | _SparseMatrix,
     K: np.ndarray | _SparseMatrix,
@@ -485,21 +540,7 @@ def guyan_modes(
         raise InputError(f"the sparse solver finds at most n_r - 2 = {n_r - 2} modes")
     omitted = np.setdiff1d(np.arange(n), idx)
     E = scipy.sparse.csr_array(Ks[omitted])  # (n_o, n): the omitted rows of K
-    K_or = scipy.sparse.csr_array(E[:, idx])
-    solve_oo = _omitted_solver(Ks, omitted) if omitted.size else None
-
-    def expand(x: np.ndarray) -> np.ndarray:  # q = T x
-        q = np.zeros((n, *x.shape[1:]))
-        q[idx] = x
-        if solve_oo is not None:
-            q[omitted] = -solve_oo(K_or @ x)
-        return q
-
-    def project(y: np.ndarray) -> np.ndarray:  # T^T y (K_oo symmetric)
-        out = y[idx]
-        if solve_oo is not None:
-            out = out - K_or.T @ solve_oo(y[omitted])
-        return out
+    expand, project = _guyan_maps(Ks, idx)
 
     M_r = scipy.sparse.linalg.LinearOperator(
         (n_r, n_r), matvec=lambda v: project(Ms @ expand(v)), dtype=float)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ import scipy.sparse.linalg
 
 from design.cli import main
 from ident.fe.beam import (
+    REFINED_ROUNDOFF_ELEMENTS,
     ROUNDOFF_ELEMENTS,
     MeshRoundoffWarning,
     build_fe,
@@ -207,11 +209,32 @@ def test_a_mesh_beyond_the_roundoff_crossover_warns(tmp_path, capsys):
     # one short element counts like (L/h)^3 of them: as fine as 100 elements of L/100
     assert equivalent_elements(np.array([0.0, 0.01, 1.0])) == pytest.approx(
         (100.0**3 + (1 / 0.99) ** 3) ** 0.25)
+    # the assembled matrices (the model file's, and eigenvalues computed from them) warn beyond
+    # ROUNDOFF_ELEMENTS; the frequencies refined from element energies only beyond
+    # REFINED_ROUNDOFF_ELEMENTS
+    fe = build_fe(_description(n))
     with pytest.warns(MeshRoundoffWarning, match=r"uniform\.toml: mesh\.max_element_length: "
-                      r"the mesh is as fine as 700 equal elements, beyond the 600"):
-        build_fe(_description(n))
+                      r"the mesh is as fine as 700 equal elements, beyond the 600 where "
+                      r"round-off overtakes discretization error in the assembled matrices"):
+        build_model(_description(n), reduction="none")
+    with pytest.warns(MeshRoundoffWarning, match="beyond the 600"):
+        model_modes(fe, reduction="none", n_modes=5, refine=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshRoundoffWarning)
+        model_modes(fe, reduction="none", n_modes=5)
+    fine = build_fe(_description(REFINED_ROUNDOFF_ELEMENTS + 100))
+    with pytest.warns(MeshRoundoffWarning, match=rf"as fine as {REFINED_ROUNDOFF_ELEMENTS + 100} "
+                      rf"equal elements, beyond the {REFINED_ROUNDOFF_ELEMENTS} where round-off "
+                      "overtakes discretization error in the frequencies refined from element "
+                      "energies"):
+        model_modes(fine, reduction="none", n_modes=5)
+    # piezo beam prints refined frequencies (no warning at 700 elements); with -o it writes the
+    # assembled model, and says so once
     path = tmp_path / "uniform.toml"
     path.write_text(BEAM_TOML.format(h=LENGTH / n))
     assert main(["beam", str(path)]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["beam", str(path), "-o", str(tmp_path / "model.npz")]) == 0
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith("piezo: warning: uniform.toml: mesh."), err
+    assert "in the assembled matrices" in err[0]
