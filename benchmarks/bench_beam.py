@@ -1,7 +1,7 @@
 """Benchmark: ``piezo beam`` from 1,000 to 10,000 elements against a plain sparse baseline, and
 where round-off overtakes discretization error (issue 15).
 
-Two parts, in one run:
+Three parts, in one run:
 
 1. **Scale** (``--sizes``, default 1k, 2k, 5k, 10k elements). The paper's beam
    (data/beam/paper_beam.toml) meshed with ``max_element_length = L / N`` (the patch edges add
@@ -14,16 +14,24 @@ Two parts, in one run:
    growth from 1k to 10k, the increase of time and memory per added element. The same work
    in-process (``build_fe`` + ``model_modes`` against the baseline function), without the
    interpreter's start, shows the time per element.
-2. **Accuracy**. The uniform cantilever (the paper's beam without patches) from 10 to 10,000
-   elements: the relative error of the first five frequencies of the full model
-   (:func:`ident.fe.beam.model_modes`, ``none``) against the Euler-Bernoulli closed form, and
-   their difference from the baseline's (in-process). The discretization error falls as h^4;
-   round-off grows as N^4 (the condition number of the stiffness); the size with the smallest
-   error is where one overtakes the other, mode by mode. The Guyan model's difference from the
-   full one is shown beside (the reduction's own error, ~ h^2).
+2. **Acceptance A** (``--acceptance-sizes``, default 500 to 10,000). The first five
+   frequencies of ``piezo beam`` on the paper's beam (``model_modes`` on its description, the
+   function the command prints; checked once against its printed table), of the baseline, and
+   of the baseline refined by this file's own Rayleigh-Ritz (:func:`baseline_refined`, the
+   stiffness from element curvatures), each against an accurate reference: the Euler-Bernoulli
+   closed form, which at these sizes is the exact FE frequency to the h^4 discretization error
+   printed beside it (under 3e-11 from 1,000 elements on). The rounding of an assembled Hermite
+   stiffness moves the first eigenvalue by ~2e-17 N^4 in either code; the refined frequencies
+   are free of it.
+3. **Crossover** (``--accuracy-sizes``). The uniform cantilever (the paper's beam without
+   patches) from 10 to 10,000 elements, full model: the error of the first five frequencies
+   against the closed form, unrefined and refined (``model_modes(refine=...)``). The
+   discretization error falls as h^4; round-off grows as N^4 unrefined and as N^8 refined (the
+   Ritz values are second order in the eigenvectors' error); the size with the smallest error
+   is where one overtakes the other, mode by mode.
 
 Run:  OPENBLAS_NUM_THREADS=1 python benchmarks/bench_beam.py [--sizes 1000 2000 5000 10000]
-      [--repeats 3] [--reductions guyan none]
+      [--repeats 3] [--reductions guyan none] [--only scale|accuracy]
 (one BLAS thread for both sides: SuperLU and ARPACK are single-threaded, and on a shared machine
 threads spend their time in contention). ``--baseline N`` runs the baseline alone.
 """
