@@ -6,7 +6,8 @@ of samples, 64 MB by default, 500 for the acceptance of issue 15):
 * writes: ``np.save`` (page cache only; and followed by ``fsync``) - the baselines; the
   recording through :class:`ident.recording.RecordingWriter` (atomic: temporary file, ``fsync``,
   rename; its data written to disk in the background while it writes), and with ``fsync`` and
-  that background ``fdatasync`` disabled (the writer's own cost); the same records of the same
+  that background ``fdatasync`` disabled (the writer's own cost; and, as a diagnostic, also
+  without its CRC-32s and NaN/inf check, which shows what those cost); the same records of the same
   profile written by the mcap library's own ``mcap.writer.Writer`` (uncompressed chunks of the
   same size, CRCs on, the same atomic output and block CRC-32s), which
   :class:`ident.recording.Recording` then reads back bit for bit; h5py (one contiguous
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -47,6 +49,7 @@ from mcap.writer import Writer as McapLibWriter
 
 import ident.foundation.atomic
 import ident.recording.mcap
+import ident.recording.writer
 from ident.foundation.atomic import atomic_output
 from ident.recording.profile import (
     DESCRIPTOR_ENCODING,
@@ -168,6 +171,22 @@ def _without_fsync(fn: Callable[[Path], None]) -> Callable[[Path], None]:
     return run
 
 
+def _without_checks(fn: Callable[[Path], None]) -> Callable[[Path], None]:
+    """Diagnostic only: ``fn`` with the CRC-32s and the NaN/inf check of the samples disabled
+    (the file it writes has zero CRCs and is discarded): where the writer's time goes."""
+    def run(path: Path) -> None:
+        mc, tg = ident.recording.mcap, ident.recording.writer.TimeGroupWriter
+        real = mc._crc32, mc._crc32_combine, tg._check_finite
+        mc._crc32 = lambda data, value=0: 0
+        mc._crc32_combine = lambda a, b, n: 0
+        tg._check_finite = lambda self, x, first: None
+        try:
+            fn(path)
+        finally:
+            mc._crc32, mc._crc32_combine, tg._check_finite = real
+    return run
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size-mb", type=float, default=64.0,
@@ -177,6 +196,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tmp", type=Path, default=None, help="folder for the files (default: "
                     "the system's temporary folder)")
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()
     n = round(args.size_mb * 1e6 / (4 * args.channels))
     data = _signals(n, args.channels)
     mb = data.nbytes / 1e6
@@ -192,6 +212,8 @@ def main(argv=None) -> int:
             "save_sync": lambda p: _np_save(p, data, True),
             "ours": lambda p: _mcap_write(p, data, FS),
             "ours_nosync": _without_fsync(lambda p: _mcap_write(p, data, FS)),
+            "ours_nosync_nocheck": _without_checks(_without_fsync(
+                lambda p: _mcap_write(p, data, FS))),
             "lib": lambda p: _mcap_lib_write(p, data, L),
             "lib_nosync": _without_fsync(lambda p: _mcap_lib_write(p, data, L)),
         }
@@ -211,6 +233,8 @@ def main(argv=None) -> int:
              f"{w['lib'] / w['ours']:.2f} x the mcap library's Writer")
         wrow("RecordingWriter, fsync off", "ours_nosync",
              f"{w['lib_nosync'] / w['ours_nosync']:.2f} x the mcap library's Writer")
+        wrow("diagnostic: RecordingWriter, fsync off, no CRC-32 and no NaN check "
+             "(invalid file)", "ours_nosync_nocheck")
         wrow("mcap library Writer, same records (atomic, fsync)", "lib")
         wrow("mcap library Writer, fsync off", "lib_nosync")
         if h5py is not None:
@@ -256,7 +280,23 @@ def main(argv=None) -> int:
           f"{args.repeat}; chunk CRC-32 from {crc}; h5py "
           f"{'installed' if h5py is not None else 'not installed (skipped)'}\n")
     print(table.to_markdown(index=False, floatfmt=".2f"))
+    # the acceptance of issue 15 (write >= 0.5 of np.save), like for like and not
+    print("\nwrite ratios (best times; > 1: ours is faster):")
+    print(f"  RecordingWriter, fsync off / np.save (page cache):           "
+          f"{w['save'] / w['ours_nosync']:.2f}  (neither syncs: the acceptance's comparison)")
+    print(f"  RecordingWriter (atomic, fsync) / np.save + fsync:           "
+          f"{w['save_sync'] / w['ours']:.2f}  (both on disk when they return)")
+    print(f"  RecordingWriter (atomic, fsync) / np.save (page cache):      "
+          f"{w['save'] / w['ours']:.2f}  (ours durable, np.save not)")
+    print(f"  share of the fsync-off time spent on CRC-32s and NaN check:  "
+          f"{1 - w['ours_nosync_nocheck'] / w['ours_nosync']:.2f}")
+    print(f"load average (1, 5, 15 min) before: {_load(load_before)}, after: "
+          f"{_load(os.getloadavg())} ({os.cpu_count()} CPUs)")
     return 0
+
+
+def _load(avg: tuple[float, float, float]) -> str:
+    return ", ".join(f"{x:.2f}" for x in avg)
 
 
 if __name__ == "__main__":
