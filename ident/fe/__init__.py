@@ -98,6 +98,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "guyan_modes": "ident.fe.reduction",
     "normal_modes": "ident.fe.reduction",
     "serep": "ident.fe.reduction",
+    "BeamElements": "ident.fe.refinement",
     "element_strains": "ident.fe.refinement",
     "rayleigh_ritz": "ident.fe.refinement",
 })

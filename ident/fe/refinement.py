@@ -29,26 +29,53 @@ B. N. Parlett, *The Symmetric Eigenvalue Problem*, SIAM 1998, sections 11.4 (Ray
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
 from ident.fe.reduction import NormalModes
 from ident.foundation.validation import as_float_array
 
-if TYPE_CHECKING:
-    from ident.fe.beam import BeamFE
-
-__all__ = ["element_strains", "rayleigh_ritz"]
+__all__ = ["BeamElements", "element_strains", "rayleigh_ritz"]
 
 
-def element_strains(fe: BeamFE, q: np.ndarray) -> np.ndarray:
+class BeamElements(Protocol):
+    """What the refinement reads of a :class:`~ident.fe.beam.BeamFE` (which it is, in practice;
+    a protocol, so that this module does not import the one that uses it)."""
+
+    @property
+    def n_dof(self) -> int: ...
+
+    @property
+    def n_nodes(self) -> int: ...
+
+    @property
+    def free_dofs(self) -> np.ndarray: ...
+
+    @property
+    def element_dofs(self) -> np.ndarray: ...
+
+    @property
+    def element_length(self) -> np.ndarray: ...
+
+    @property
+    def EI(self) -> np.ndarray: ...
+
+    @property
+    def K_support(self) -> scipy.sparse.csr_array: ...
+
+    def assemble(self, *, sparse: Any) -> Any: ...
+
+
+def element_strains(fe: BeamElements, q: np.ndarray) -> np.ndarray:
     """Square roots of the element strain energies: ``q^T K_elements q = ||S||^2`` per column.
 
     Parameters
     ----------
     fe : BeamFE
+        (or any :class:`BeamElements`)
     q : (n_dof,) or (n_dof, k) array_like
         Vectors on the free DOFs (m for ``w_i``, rad for ``theta_i``).
 
@@ -73,7 +100,7 @@ def element_strains(fe: BeamFE, q: np.ndarray) -> np.ndarray:
     return np.concatenate([mean, slope])
 
 
-def rayleigh_ritz(fe: BeamFE, q: np.ndarray, phi: np.ndarray | None = None) -> NormalModes:
+def rayleigh_ritz(fe: BeamElements, q: np.ndarray, phi: np.ndarray | None = None) -> NormalModes:
     """Refine computed modes by Rayleigh-Ritz with the stiffness as element strain energies.
 
     Parameters
