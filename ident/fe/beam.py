@@ -115,7 +115,7 @@ ROUNDOFF_ELEMENTS = 600
 ROUNDOFF_REL = 2e-17
 # The frequencies refined from element strain energies (model_modes, ident.fe.refinement): the
 # Ritz values are second order in the eigenvectors' error, so their round-off grows as N^8,
-# about REFINED_ROUNDOFF_REL (N / 10^4)^8 on the first frequency (1e-13 up to 2,000 elements,
+# about REFINED_ROUNDOFF_REL (N / 10^4)^8 on the first frequency (1e-12 or less up to 3,000,
 # 2e-11 at 4,000, 6e-10 at 5,000, 1e-7 at 10,000); it overtakes the discretization error of the
 # first frequency at 500-1,000 elements (both below 1e-13 there) and of the fifth at 3,000-4,000:
 # beyond REFINED_ROUNDOFF_ELEMENTS a finer mesh makes every one of the first five refined
