@@ -69,6 +69,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plot_stabilization": "ident.modal.plots",
     "ModalScaling": "ident.modal.scaling",
     "ResidueFit": "ident.modal.scaling",
+    "collocated_ratio": "ident.modal.scaling",
     "fit_to_residues": "ident.modal.scaling",
     "scale_to_residues": "ident.modal.scaling",
     "REASONS": "ident.modal.selection",

@@ -54,7 +54,8 @@ from ident.fe.model import StructuralModel
 from ident.foundation.errors import InputError
 from ident.recording.datasets import ModalResult
 
-__all__ = ["ModalScaling", "ResidueFit", "fit_to_residues", "scale_to_residues"]
+__all__ = ["ModalScaling", "ResidueFit", "collocated_ratio", "fit_to_residues",
+           "scale_to_residues"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,6 +221,26 @@ class ResidueFit:
 _MAX_IMAGINARY = 0.1
 
 
+def collocated_ratio(model: StructuralModel) -> float | None:
+    """``c`` where the model's sensors and actuators are collocated pairs, ``K_s = -c K_D^T``.
+
+    A piezo pair bonded at the same place reads the rate of the rotation difference its
+    actuator drives: ``K_s = k_s e``, ``K_D = -k_d e^T`` with ``c = k_s / k_d`` (``R_f``, the
+    sensor's resistor, in the paper's Eqs. 7 and 14). None where the model's ``K_s`` and
+    ``K_D`` are not so related (to 1e-9), or there are no sensors.
+    """
+    K_s, K_D = np.asarray(model.K_s), np.asarray(model.K_D)
+    if K_s.size == 0 or K_s.shape != K_D.T.shape:
+        return None
+    i, j = np.unravel_index(int(np.argmax(np.abs(K_D))), K_D.shape)
+    if K_D[i, j] == 0:
+        return None
+    c = float(-K_s[j, i] / K_D[i, j])
+    if not c > 0 or not np.allclose(K_s, -c * K_D.T, rtol=1e-9, atol=1e-12 * np.abs(K_s).max()):
+        return None
+    return c
+
+
 def _residue_factor(lam: complex) -> complex:
     """``kappa`` of a classically damped mode: its residue at a velocity output and a force input
     is ``kappa (c phi)(phi^T b)`` for mass-normalized ``phi`` (``H = s / (s^2 + 2 zeta omega s +
@@ -249,6 +270,11 @@ def fit_to_residues(model: StructuralModel, modes: ModalResult) -> ResidueFit:
     other mode's components (``phi_s^T M phi_r = 0``): the model's residues then equal the
     measured ones, and its modes, ``M``, ``C`` and ``K`` are unchanged. A recovery row that the
     a-priori model had equal to a fitted one (another label of the same point) is fitted with it.
+
+    Where no actuator was driven (an impact test) and the model's sensors and actuators are
+    collocated pairs (:func:`collocated_ratio`: ``K_s = -c K_D^T``), the actuators' columns
+    follow from the sensors' fitted rows, ``K_D = -K_s^T / c``: each sensor reads the rate of
+    what its own actuator drives, and ``c = k_s / k_d`` is the sensor circuit's resistance.
 
     The split of ``u_r v_r^T`` into its factors is free by one scale per mode. A force measured
     at one of the outputs (a driving point) fixes it: the force enters through the same
@@ -381,13 +407,25 @@ def fit_to_residues(model: StructuralModel, modes: ModalResult) -> ResidueFit:
                          / np.linalg.norm(R_meas[real])),
                      "imaginary part [-]": complexity, "scale": anchor})
     kept = [outputs[o] for o in sorted(fitted_rows)]
+    reciprocal = []
+    ratio = collocated_ratio(model)
+    if ratio is not None and not any(f in actuators for f in refs) \
+            and any(o in sensor_labels for o in kept):
+        # no actuator was driven, but each sensor reads the rate of what its own actuator
+        # drives (a collocated pair): the sensors' fitted rows give the actuators' columns
+        K_D = -K_s.T / ratio
+        reciprocal = list(actuators)
     updated = tuple(dict.fromkeys(
         [o for o in kept if o in sensor_labels]
         + [recovery_labels[i] for o in kept if o in same for i in same[o]]
-        + ([f for f in refs if f in actuators] if kept else [])))
+        + ([f for f in refs if f in actuators] if kept else []) + reciprocal))
     provenance = model.provenance_dict()
     provenance["residue fit"] = {"updated": list(updated),
                                  "scale": sorted({str(row["scale"]) for row in rows})}
+    if reciprocal:
+        provenance["residue fit"]["actuators"] = (
+            f"K_D = -K_s^T / {ratio:.6g} (collocated pairs: the description's K_s = -c K_D^T), "
+            "from the sensors' fitted rows")
     fitted = model.replace(K_s=K_s, K_D=K_D, recovery=R_new, provenance=provenance)
     table = pd.DataFrame(rows, index=pd.RangeIndex(1, len(rows) + 1, name="mode"))
     return ResidueFit(model=fitted, updated=updated, table=table)

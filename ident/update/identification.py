@@ -454,11 +454,20 @@ def identify(
     actuators = set(a_priori.actuator_labels or ())
     if scaling is not None and not actuators & set(modes.input_labels or ()):
         # the force residues fix the modal masses; what the actuators do to each mode is then
-        # the description's piezo constants seen through the identified model's coordinates
-        notes.append(
-            "scaled to force residues only: the actuators' authority (B) was not measured and "
-            "rests on the description's piezo constants; check designs against a run of the "
-            "actuators (--run with their references)")
+        # read from the collocated sensors (ident.modal.scaling.fit_to_residues), or else the
+        # description's piezo constants seen through the identified model's coordinates
+        if fit is not None and "actuators" in fit.model.provenance.get("residue fit", {}):
+            notes.append(
+                "scaled to force residues only: the actuators' authority (B) was not measured; "
+                "it comes from the piezo sensors' residues through the collocated pairs "
+                "(K_D = -K_s^T / R_f), and the residual of the modes above the band is not "
+                "known: check strong gains against a run of the actuators (--run with their "
+                "references)")
+        else:
+            notes.append(
+                "scaled to force residues only: the actuators' authority (B) was not measured "
+                "and rests on the description's piezo constants; check designs against a run of "
+                "the actuators (--run with their references)")
     model = (fit.model if fit is not None else scaling.model if scaling is not None
              else updated.model)
     return Identification(

@@ -130,3 +130,38 @@ def test_fit_refuses_modes_the_model_does_not_have(truth):
     with pytest.raises(ValueError, match="carry no participation factors"):
         fit_to_residues(truth, modes.__class__(lam=modes.lam, phi=modes.phi,
                                                dof_labels=modes.dof_labels))
+
+
+def test_hammer_only_gives_the_actuators_through_the_collocated_pairs(truth):
+    """No actuator driven, a force at acc7 (also measured: a driving point): the sensors' rows
+    are fitted, and the actuators' columns follow from them (K_D = -K_s^T / c): the fitted
+    model's actuator-to-sensor FRFs are the truth's."""
+    from ident.modal.scaling import collocated_ratio
+
+    c = collocated_ratio(truth)
+    assert c is not None and c > 0
+    rng = np.random.default_rng(11)
+    K_s = truth.K_s * (1 + 0.4 * rng.standard_normal(truth.K_s.shape))
+    wrong = _disturbed(truth, rng).replace(K_s=K_s, K_D=-K_s.T / c)
+    assert collocated_ratio(wrong) == pytest.approx(c, rel=1e-12)
+    labels = [*truth.sensor_labels, *(o for o in truth.recovery_labels if o.startswith("acc"))]
+    ss = truth.state_space()
+    lam, V = np.linalg.eig(ss.A)
+    W = np.linalg.inv(V)
+    up = np.flatnonzero(lam.imag > 0)
+    up = up[np.argsort(lam[up].imag)]
+    n = truth.n_dof
+    t = truth.recovery[truth.recovery_labels.index("acc7")]
+    B_force = np.concatenate([np.zeros(n), np.linalg.solve(truth.M, t)])[:, None]
+    modes = ModalResult(lam=lam[up], phi=_outputs(truth, labels) @ V[:, up],
+                        dof_labels=tuple(labels), L=W[up] @ B_force, input_labels=("acc7",))
+    result = fit_to_residues(wrong, modes)
+    assert set(truth.actuator_labels) <= set(result.updated)
+    assert (result.table["scale"] == "driving point").all()
+    f = np.array([100.0, 376.0, 6536.0])
+    sensors = list(truth.sensor_labels)
+    H_true = _frf(truth, sensors, f)
+    assert np.linalg.norm(_frf(wrong, sensors, f) - H_true) > 0.2 * np.linalg.norm(H_true)
+    # exact residues: rounding through the eigenvectors, as above
+    assert np.allclose(_frf(result.model, sensors, f), H_true, rtol=1e-6,
+                       atol=1e-9 * np.abs(H_true).max())
