@@ -178,6 +178,14 @@ def test_impact_test_through_the_same_commands(recordings, truth, tmp_path):
     assert main(["identify", str(recordings["impact"]), "--beam", str(BEAM), *IMPACT_BAND,
                  "-o", str(model)]) == 0
     _check_modes(model, truth)
+    # no actuator was driven: their authority comes from the collocated sensors' residues
+    provenance = StructuralModel.load(model).provenance
+    assert "K_D = -K_s^T" in provenance["residue fit"]["actuators"]
+    out = tmp_path / "design"
+    assert main(["design", str(model), "--out", str(out)]) == 0
+    # the paper's cases within 10 % (measured within 0.1 %); the voltage-limited ones would
+    # need the out-of-band residual of the collocated loops, which a hammer test cannot measure
+    _truth_closed_loop_check(out, truth, set(), cases=PAPER_CASES)
 
 
 @pytest.fixture
