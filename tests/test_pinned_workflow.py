@@ -140,6 +140,6 @@ def test_validate_passes_the_identified_and_fails_the_a_priori_model(pinned, run
         _piezo("validate", model, root / "test.mcap", "--run", run, "--noise-std", noise,
                "--out", root / f"validation-{run}-{name.replace(' ', '-')}")
         verdicts[name] = capsys.readouterr().out
-    # measured: identified p = 0.48 / 0.43, NIS 2.009 / 1.994; a priori NIS 86 / 136
+    # measured: identified p = 0.53 / 0.41, NIS 2.004 / 1.993; a priori NIS 86 / 136
     assert "model passes the innovations test" in verdicts["identified"]
     assert "model fails the innovations test" in verdicts["a priori"]
