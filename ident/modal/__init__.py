@@ -43,6 +43,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "lscf": "ident.modal.extraction",
     "lscf_diagram": "ident.modal.extraction",
     "lsfd": "ident.modal.extraction",
+    "lsfd_pseudo_mode": "ident.modal.extraction",
     "mac": "ident.modal.extraction",
     "modes_from_state_space": "ident.modal.extraction",
     "mpc": "ident.modal.extraction",

@@ -63,6 +63,7 @@ __all__ = [
     "lscf",
     "lscf_diagram",
     "lsfd",
+    "lsfd_pseudo_mode",
     "mac",
     "modes_from_state_space",
     "mpc",
@@ -848,6 +849,66 @@ def local_lsfd(
     phi, L_norm = _normalize(phi, L)
     return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
             "fit_error": float(max(errors)) if errors else float("nan")}
+
+
+def lsfd_pseudo_mode(
+    frf: FRFData,
+    lam: np.ndarray,
+    omegas: np.ndarray,
+    *,
+    fmin: float | None = None,
+    fmax: float | None = None,
+    zeta: float = 1e-3,
+) -> tuple[float, dict[str, Any]]:
+    """:func:`lsfd` with one more pole, a pseudo-mode above the band, at the best of ``omegas``.
+
+    The modes above a band bend its FRFs near the top more than the upper residual term
+    follows; one pseudo-mode there takes it up. Each candidate frequency is judged by the misfit
+    of the whole fit, computed by projection (one QR of the fixed part, then two columns per
+    candidate), and the best one is fitted in full.
+
+    Parameters
+    ----------
+    frf : FRFData
+    lam : (N,) array_like of complex
+        The band's poles [1/s] (window decay removed).
+    omegas : (k,) array_like
+        Candidate frequencies of the pseudo-mode [rad/s].
+    fmin, fmax : float, optional, keyword-only
+        Band [Hz].
+    zeta : float, keyword-only
+        Damping ratio of the pseudo-mode.
+
+    Returns
+    -------
+    omega : float
+        The chosen frequency [rad/s].
+    fit : dict
+        :func:`lsfd`'s result with ``lam`` and the pseudo-mode (its residue is ``R[-1]``).
+    """
+    band, lo, hi = _band(frf, fmin, fmax)
+    lam = as_float_array(lam, "lam", ndim=1, allow_complex=True).astype(complex)
+    omegas = as_float_array(omegas, "omegas", ndim=1)
+    if omegas.size == 0:
+        raise InputError("omegas: no candidate frequency for the pseudo-mode")
+    _check_lsfd_lines(band, lam.size + 1, True, lo, hi)
+    n_f, l, m = band.H.shape
+    H = band.H.reshape(n_f, l * m)
+    Y = np.vstack([H.real, H.imag])
+    A0 = _lsfd_design(band.omega, lam - frf.window_decay, True)
+    Q0, _ = np.linalg.qr(np.vstack([A0.real, A0.imag]))
+    r0 = Y - Q0 @ (Q0.T @ Y)
+    misfit = []
+    for w in omegas:
+        p = np.array([w * (-zeta + 1j)]) - frf.window_decay
+        a = _lsfd_design(band.omega, p, False)
+        a = np.vstack([a.real, a.imag])
+        a -= Q0 @ (Q0.T @ a)
+        Qa, _ = np.linalg.qr(a)
+        misfit.append(np.linalg.norm(r0) ** 2 - np.linalg.norm(Qa.T @ r0) ** 2)
+    w_best = float(omegas[int(np.argmin(misfit))])
+    fit = lsfd(frf, np.append(lam, w_best * (-zeta + 1j)), fmin=lo, fmax=hi)
+    return w_best, fit
 
 
 def _lsfd_design(omega: np.ndarray, lam_w: np.ndarray, residuals: bool) -> np.ndarray:

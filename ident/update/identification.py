@@ -49,7 +49,7 @@ from ident.foundation.provenance import file_sha256, package_version
 from ident.foundation.validation import check_choice
 from ident.modal.automatic import automatic_modes
 from ident.modal.expansion import coordinates_from_outputs
-from ident.modal.extraction import local_lsfd, lsfd, real_normal_shapes
+from ident.modal.extraction import local_lsfd, lsfd_pseudo_mode, real_normal_shapes
 from ident.modal.frf import describe_estimation, frf_from_recording
 from ident.modal.scaling import ModalScaling, ResidueFit, fit_to_residues, scale_to_residues
 from ident.recording.datasets import FRFData, ModalResult
@@ -66,6 +66,8 @@ IDENTIFY_REDUCTIONS = ("guyan", "serep", "none", "auto")
 # damping ratio of the pseudo-mode that stands for the modes above the band in the fit of the
 # out-of-band residual (small: its static part is what is kept)
 _PSEUDO_DAMPING = 1e-3
+# the out-of-band residual is fitted over the top of the highest band, from its top / 4
+_RESIDUAL_SPAN = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -485,11 +487,12 @@ def _out_of_band_residual(frf: FRFData, raw: ModalResult,
     beyond what the model's own modes above the band give.
 
     A collocated loop's zeros, and with them how far a strong gain moves a mode, depend on it.
-    It is fitted over the highest band by LSFD at the band's poles with the lower and upper
-    residual terms (:func:`ident.modal.extraction.lsfd`) and one pseudo-mode above the band,
-    whose frequency is the one (of 1.05 to 4 times the band's top) that fits the FRFs best: the
-    next mode above a band bends the FRFs near its top more than an upper residual term can
-    follow. ``D1`` is the pseudo-mode's static part plus the upper residual term.
+    It is fitted over the top of the highest band (from a quarter of its top frequency) by LSFD
+    at the poles there, with the lower and upper residual terms and one pseudo-mode above the
+    band (:func:`ident.modal.extraction.lsfd_pseudo_mode`) at the frequency (of 1.05 to 4 times
+    the band's top) that fits the FRFs best: the next mode above a band bends the FRFs near its
+    top more than an upper residual term can follow. ``D1`` is the pseudo-mode's static part
+    plus the upper residual term.
     None where the FRFs lack the sensors or the actuators in V."""
     sensors = [o for o, d, u in zip(frf.outputs or (), frf.output_dofs or (),
                                     frf.output_units or (), strict=True)
@@ -501,19 +504,13 @@ def _out_of_band_residual(frf: FRFData, raw: ModalResult,
         return None
     lo, hi = max(spans, key=lambda span: span[1] if span[1] is not None else np.inf)
     sub = frf.select_outputs(sensors)
-    lo_f = lo if lo is not None else float(sub.f[1])
     hi_f = hi if hi is not None else float(sub.f[-1])
+    # the top of the band is where the modes above it show
+    lo_f = max(lo if lo is not None else float(sub.f[1]), hi_f / _RESIDUAL_SPAN)
     f = np.abs(raw.lam) / (2 * np.pi)
     lam = raw.lam[(f >= lo_f) & (f <= hi_f)]
-    best = None
-    for ratio in np.geomspace(1.05, 4.0, 28):
-        w_p = 2 * np.pi * hi_f * ratio
-        d = lsfd(sub, np.append(lam, w_p * (-_PSEUDO_DAMPING + 1j)), fmin=lo_f, fmax=hi_f)
-        if best is None or d["fit_error"] < best[1]["fit_error"]:
-            best = (w_p, d)
-    if best is None:  # the grid is not empty
-        raise TypeError("no pseudo-mode frequency tried")
-    w_p, d = best
+    w_p, d = lsfd_pseudo_mode(sub, lam, 2 * np.pi * hi_f * np.geomspace(1.05, 4.0, 28),
+                              fmin=lo_f, fmax=hi_f, zeta=_PSEUDO_DAMPING)
     # residue R of an undamped pseudo-mode at a rate output: R = S / 2, H = j w S / (w_p^2 - w^2)
     D1 = 2 * d["R"][-1].real / w_p**2 + d["residuals"][3] / d["omega_c"]
     D1 = D1[:, actuators]
