@@ -165,3 +165,35 @@ def test_hammer_only_gives_the_actuators_through_the_collocated_pairs(truth):
     # exact residues: rounding through the eigenvectors, as above
     assert np.allclose(_frf(result.model, sensors, f), H_true, rtol=1e-6,
                        atol=1e-9 * np.abs(H_true).max())
+
+
+def test_pseudo_mode_takes_up_the_modes_above_the_band():
+    """Rate-output FRFs of five modes, three in 300-1500 Hz and two above (1760, 2430 Hz):
+    the pseudo-mode lands near the first mode above, and its static part with the upper
+    residual term gives the modes above's D1 = sum P_k / omega_k^2 (an upper residual term
+    alone was 20-160 % off on the lab example)."""
+    from ident.modal.extraction import lsfd, lsfd_pseudo_mode
+    from ident.recording.datasets import FRFData
+
+    f_k = np.array([385.5, 749.6, 1219.9, 1762.0, 2432.7])
+    w_k, z_k = 2 * np.pi * f_k, np.full(5, 0.004)
+    rng = np.random.default_rng(2)
+    shapes = rng.standard_normal((5, 2))
+    P = np.einsum("ki,kj->kij", shapes, shapes) * w_k[:, None, None] ** 2 * 1e-6
+    f = np.arange(0.0, 2048.0, 0.25)
+    w = 2 * np.pi * f
+    H = np.einsum("fk,kij->fij", 1j * w[:, None] / (w_k**2 - w[:, None] ** 2
+                                                    + 2j * z_k * w_k * w[:, None]), P)
+    frf = FRFData(f=f, H=H, outputs=("s1", "s2"), inputs=("a1", "a2"))
+    lam = w_k[:3] * (-z_k[:3] + 1j * np.sqrt(1 - z_k[:3] ** 2))
+    w_p, d = lsfd_pseudo_mode(frf, lam, 2 * np.pi * 1500 * np.geomspace(1.05, 4.0, 28),
+                              fmin=375.0, fmax=1500.0)
+    # the grid's steps are 5 %: measured 3.7 % above the mode
+    assert abs(w_p / w_k[3] - 1) < 0.06
+    D1 = 2 * d["R"][-1].real / w_p**2 + d["residuals"][3] / d["omega_c"]
+    exact = P[3] / w_k[3] ** 2 + P[4] / w_k[4] ** 2
+    # measured 3.4 % of the largest entry (one pseudo-mode for two modes, on the grid)
+    assert np.abs(D1 - exact).max() < 0.05 * np.abs(exact).max()
+    plain = lsfd(frf, lam, fmin=375.0, fmax=1500.0)  # the upper residual term alone: 116 %
+    assert np.abs(plain["residuals"][3] / plain["omega_c"] - exact).max() \
+        > 0.5 * np.abs(exact).max()
