@@ -708,6 +708,22 @@ def identification_report(result: Identification) -> str:
             result.residue_fit.table.to_markdown(floatfmt=".4g"),
             "",
         ]
+    residual = result.model.provenance.get("out-of-band residual")
+    if residual:
+        D1 = pd.DataFrame(np.asarray(residual["D1 [V s/V]"]), index=list(residual["sensors"]),
+                          columns=list(residual["actuators"]))
+        lo, hi = residual["band [Hz]"]
+        parts += [
+            "## Out-of-band residual of the piezo sensors",
+            f"What the modes above the band add to the sensors per actuator, `H ~ j w D1` "
+            f"[V s/V], fitted over {lo:.4g}-{hi:.4g} Hz with a pseudo-mode at "
+            f"{residual['pseudo-mode [Hz]']:.4g} Hz (fit error {residual['fit error [-]']:.2g}); "
+            + ("`piezo design` evaluates the closed loops with it."
+               if residual["used"] else f"not used: {residual['why not used']}."),
+            "",
+            D1.to_markdown(floatfmt=".4g"),
+            "",
+        ]
     return "\n".join(parts)
 
 
