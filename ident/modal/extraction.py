@@ -779,12 +779,17 @@ def lsfd(
     R = (coef[:N] + 1j * coef[N:2 * N]).reshape(N, l, m)
     fitted = (Acplx @ coef).reshape(n_f, l, m)
     fit_error = float(np.linalg.norm(fitted - band.H) / np.linalg.norm(band.H))
+    return {**_residue_result(R, fit_error),
+            "residuals": coef[2 * N:].reshape(-1, l, m) if residuals else None,
+            "omega_c": 0.5 * (band.omega[0] + band.omega[-1])}
+
+
+def _residue_result(R: np.ndarray, fit_error: float) -> dict[str, Any]:
+    """Residues (N, l, m) split into normalized shapes and participation factors."""
     phi, L, err = _rank_one(R)
     phi, L_norm = _normalize(phi, L)
     return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
-            "fit_error": fit_error,
-            "residuals": coef[2 * N:].reshape(-1, l, m) if residuals else None,
-            "omega_c": 0.5 * (band.omega[0] + band.omega[-1])}
+            "fit_error": fit_error}
 
 
 #: half-width (a ratio) of the band around each mode in which :func:`local_lsfd` fits it
@@ -845,10 +850,7 @@ def local_lsfd(
         d = lsfd(frf, lam[near], fmin=a, fmax=b)
         R[k] = d["R"][int(np.flatnonzero(near == k)[0])]
         errors.append(d["fit_error"])
-    phi, L, err = _rank_one(R)
-    phi, L_norm = _normalize(phi, L)
-    return {"R": R, "phi": phi, "L": L_norm, "mpc": mpc(phi), "rank1_error": err,
-            "fit_error": float(max(errors)) if errors else float("nan")}
+    return _residue_result(R, float(max(errors)) if errors else float("nan"))
 
 
 def lsfd_pseudo_mode(

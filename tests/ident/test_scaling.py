@@ -6,18 +6,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ident.fe.beam import build_model
-from ident.fe.calibration import calibrate_modes
-from ident.fe.description import load_description
 from ident.modal.scaling import scale_to_residues
 from ident.virtual_test import TestSystem
 
 
 @pytest.fixture(scope="module")
-def truth(data_dir):
-    beam = build_model(load_description(data_dir / "beam" / "paper_beam.toml"))
-    return calibrate_modes(beam, [376.0, 2330.0, 6536.0, 12919.0, 20753.0],
-                           [0.0178, 0.0041, 0.0038, 0.0022, 0.0023])
+def truth(calibrated_paper_beam):
+    return calibrated_paper_beam
 
 
 def _rescaled(model, s):
