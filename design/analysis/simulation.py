@@ -232,9 +232,13 @@ def initial_response(
 def _propagate(Phi: np.ndarray, x0: np.ndarray, steps: int, block: int = 256) -> np.ndarray:
     """``x[k] = Phi^k x0`` for ``k = 0..steps``, a block of ``block`` samples per step.
 
-    Within a block the samples are ``Phi^i x[jB]`` from the precomputed powers ``Phi^i``
-    (``i < block``), so the Python loop runs ``steps / block`` times instead of ``steps``; the
-    powers are built by repeated multiplication, as the sample-by-sample recursion would.
+    The block starts ``s_j = x[jB] = (Phi^B)^j x0`` come from the recursion (``steps / block``
+    matrix-vector products); the samples within every block are ``Phi^i s_j`` from the
+    precomputed powers ``Phi^i`` (``i < block``, built by repeated multiplication, as the
+    sample-by-sample recursion would), all blocks in one matrix product
+    ``x[jB + i, a] = sum_l (Phi^i)_al s_jl``: ``(blocks, n) @ (n, block n)``. One product
+    instead of a batched product per block took the pluck's time histories of ``piezo run``
+    from 0.23 s to 0.03 s (issue 15).
     """
     n = x0.size
     block = max(1, min(block, steps + 1))
@@ -243,13 +247,14 @@ def _propagate(Phi: np.ndarray, x0: np.ndarray, steps: int, block: int = 256) ->
     for i in range(1, block):
         powers[i] = Phi @ powers[i - 1]
     step = Phi @ powers[-1]                         # Phi^block
-    x = np.empty((steps + 1, n))
-    start = x0.copy()
-    for j in range(0, steps + 1, block):
-        k = min(block, steps + 1 - j)
-        x[j: j + k] = powers[:k] @ start
-        start = step @ start
-    return x
+    blocks = -(-(steps + 1) // block)
+    starts = np.empty((blocks, n))
+    starts[0] = x0
+    for j in range(1, blocks):
+        starts[j] = step @ starts[j - 1]
+    # row j, column i n + a: (Phi^i s_j)_a; rows of (blocks, block n) are blocks of samples
+    x = starts @ powers.reshape(block * n, n).T
+    return x.reshape(blocks * block, n)[: steps + 1]
 
 
 def _extra_outputs(
