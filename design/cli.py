@@ -187,9 +187,10 @@ def _run(args: argparse.Namespace) -> int:
     _check_folder(args, (*_FOLDER_FILES, ".npz"), recording="the input recording RECORDING",
                   beam="the beam description --beam", design="the design file --design")
     options = ident.cli.identification_options(args)
+    # the figures drawn in worker processes beside the numerics (PIEZO_FIGURE_PROCESSES=0: here)
     result = ident.cli.warn_lines(lambda: run_workflow(args.recording, args.beam,
                                                        design=args.design, point=args.point,
-                                                       **options))
+                                                       figures=True, **options))
     written = write_workflow(result, args.out)
     print(workflow_summary(result))  # fits 100 columns; the full tables are in the files
     for note in result.identification.notes:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -50,14 +51,18 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "STUDY_FIGURES",
     "DesignStudy",
+    "actuator_inputs_figure",
     "band_warnings",
     "case_table",
+    "damping_figure",
     "design_study",
     "gain_table",
     "study_figures",
     "study_summary",
     "study_tables",
+    "tip_velocity_figure",
     "tradeoff_figure",
     "write_study",
 ]
@@ -114,6 +119,7 @@ def design_study(
     *,
     point: str | None = None,
     dt: float | None = None,
+    on_cases: Callable[[DesignStudy], None] | None = None,
 ) -> DesignStudy:
     """Design a gain for every case of ``design`` on ``model`` and analyse the closed loops.
 
@@ -128,6 +134,10 @@ def design_study(
     dt : float, optional, keyword-only
         Sample interval of the time histories (default: 20 samples per period of the fastest
         closed-loop mode).
+    on_cases : callable, optional, keyword-only
+        Called with the study as it stands before the trade-off sweep (the cases, damping,
+        time histories and voltages; ``tradeoff`` and ``limits`` None, ``record`` without
+        ``"tradeoff"``), e.g. to draw the figures that need only those while the sweep runs.
 
     Raises
     ------
@@ -189,12 +199,6 @@ def design_study(
                 for name, res in results.items()}
     zeta_matched = {name: match_modes(A, A - B @ res.G @ C).zeta
                     for name, res in results.items()}
-    trade, limits = None, None
-    if spec is not None:
-        base = unscaled[spec.case]
-        trade = tradeoff(A, B, C, base.Q, base.R, base.X0, excitation=excitation,
-                         duration=design.duration)
-        limits = limits_table(trade, limit=spec.voltage_limit)
     record = {
         "producer": "piezo design",
         "version": package_version(),
@@ -215,15 +219,23 @@ def design_study(
             for (name, res), c in zip(results.items(), cases, strict=True)
         },
     }
-    if spec is not None:
-        record["tradeoff"] = {"case": spec.case, "voltage limit [V rms]": spec.voltage_limit,
-                              "excitation": spec.excitation if spec.excitation == "X0" else
-                              f"pluck ({design.tip_deflection:g} m at {point})",
-                              "record [s]": design.duration}
-    return DesignStudy(cases=cases, results=results, damping=damping, responses=responses,
-                       record=record, point=point, voltages=voltages, tradeoff=trade,
-                       limits=limits, voltage_limit=None if spec is None else spec.voltage_limit,
-                       zeta_matched=zeta_matched)
+    study = DesignStudy(cases=cases, results=results, damping=damping, responses=responses,
+                        record=record, point=point, voltages=voltages,
+                        voltage_limit=None if spec is None else spec.voltage_limit,
+                        zeta_matched=zeta_matched)
+    if on_cases is not None:
+        on_cases(study)
+    if spec is None:
+        return study
+    base = unscaled[spec.case]
+    trade = tradeoff(A, B, C, base.Q, base.R, base.X0, excitation=excitation,
+                     duration=design.duration)
+    record = {**record, "tradeoff": {
+        "case": spec.case, "voltage limit [V rms]": spec.voltage_limit,
+        "excitation": spec.excitation if spec.excitation == "X0" else
+        f"pluck ({design.tip_deflection:g} m at {point})", "record [s]": design.duration}}
+    return replace(study, record=record, tradeoff=trade,
+                   limits=limits_table(trade, limit=spec.voltage_limit))
 
 
 def _step(Ac: np.ndarray) -> float:
@@ -265,8 +277,14 @@ def case_table(study: DesignStudy) -> pd.DataFrame:
 
 def study_figures(study: DesignStudy) -> dict[str, Figure]:
     """Response-point velocity of each case against no control, actuator inputs, damping bars
-    and (with a trade-off) damping against voltage per mode."""
-    figures = {}
+    and (with a trade-off) damping against voltage per mode: :data:`STUDY_FIGURES` of the
+    study, by name."""
+    return {name: make(study) for name, make in STUDY_FIGURES.items()
+            if name != "tradeoff" or study.tradeoff is not None}
+
+
+def tip_velocity_figure(study: DesignStudy) -> Figure:
+    """The response point's velocity of each case (a panel each) over no control's."""
     names = [n for n in study.responses if n != "no control"]
     open_loop = study.responses["no control"]
     rms_open = float(np.sqrt(np.mean(open_loop.z[:, 0] ** 2)))
@@ -286,7 +304,12 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
         if ax is not axes[-1]:
             ax.set_xlabel("")
     fig.supylabel(open_loop.z_labels[0], fontsize=9)
-    figures["tip_velocity"] = fig
+    return fig
+
+
+def actuator_inputs_figure(study: DesignStudy) -> Figure:
+    """The actuator inputs ``u = -G y`` of each case (a panel each)."""
+    names = [n for n in study.responses if n != "no control"]
     fig = new_figure((7.5, 1.7 * len(names) + 0.8))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     for ax, name in zip(axes, names, strict=True):
@@ -300,13 +323,14 @@ def study_figures(study: DesignStudy) -> dict[str, Figure]:
         if ax is not axes[-1]:
             ax.set_xlabel("")
     fig.supylabel("actuator input u [V]", fontsize=9)
-    figures["actuator_inputs"] = fig
+    return fig
+
+
+def damping_figure(study: DesignStudy) -> Figure:
+    """The damping ratio of each mode, a bar per case (:func:`plot_damping`)."""
     fig = new_figure((8.0, 3.6))
     plot_damping(study.damping, ax=fig.add_subplot())
-    figures["damping"] = fig
-    if study.tradeoff is not None:
-        figures["tradeoff"] = tradeoff_figure(study)
-    return figures
+    return fig
 
 
 def tradeoff_figure(study: DesignStudy) -> Figure:
@@ -338,6 +362,17 @@ def tradeoff_figure(study: DesignStudy) -> Figure:
     fig.suptitle(f"damping against actuator voltage ({study.record['tradeoff']['excitation']}, "
                  f"rms over {trade.duration:g} s)", fontsize=9)
     return fig
+
+
+# The figures of a study, by name (file stem), in the order written; each is drawn from the
+# study alone, so that one may be drawn as soon as its data exist (``tradeoff`` needs the
+# study's trade-off, the others only the cases and their time histories)
+STUDY_FIGURES: dict[str, Callable[[DesignStudy], Figure]] = {
+    "tip_velocity": tip_velocity_figure,
+    "actuator_inputs": actuator_inputs_figure,
+    "damping": damping_figure,
+    "tradeoff": tradeoff_figure,
+}
 
 
 def study_summary(study: DesignStudy, *, cases: int = 3, modes: int = 6,

@@ -5,14 +5,22 @@
 regenerated
 one (no control and the Q(a) gain on the identified model). :func:`write_workflow` renders every
 output in memory and only then writes the folder.
+
+With ``figures=True`` :func:`run_workflow` also draws the study's figures, each as soon as its
+data exist and in worker processes beside the numerics (:class:`ident.foundation.figures.
+FigureDrawer`): the time histories' and the damping figures while the trade-off sweep runs, the
+trade-off's while the tables are made. ``piezo run`` draws them so; the PNG bytes are those
+:func:`write_workflow` draws otherwise (``PIEZO_FIGURE_PROCESSES=0`` draws them in the process
+itself, in the same order).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +31,7 @@ from design.analysis.tables import flatten_columns, paper_comparison, render_tab
 from design.studies.cases import DesignFile, default_design_file, load_design_file
 from design.studies.paper import load_paper_example
 from design.studies.study import (
+    STUDY_FIGURES,
     DesignStudy,
     design_study,
     gain_table,
@@ -30,7 +39,7 @@ from design.studies.study import (
     study_summary,
     study_tables,
 )
-from ident.foundation.figures import figure_png
+from ident.foundation.figures import FigureDrawer, figure_png
 from ident.foundation.outputs import write_files
 from ident.foundation.provenance import file_sha256, package_version
 from ident.update.identification import Identification, identification_report, identify
@@ -61,6 +70,9 @@ class WorkflowResult:
         Provenance of the run.
     authority : pandas.DataFrame or None
         :func:`authority_table` (None when the model is not in Table 2's coordinates).
+    figures : dict of str to bytes or None
+        The study's figures as PNG by name, drawn during the run (``run_workflow(...,
+        figures=True)``); None: :func:`write_workflow` draws them.
     """
 
     identification: Identification
@@ -68,6 +80,7 @@ class WorkflowResult:
     table6: pd.DataFrame | None
     record: dict
     authority: pd.DataFrame | None = None
+    figures: dict[str, bytes] | None = None
 
 
 def authority_table(identification: Identification) -> pd.DataFrame | None:
@@ -188,6 +201,7 @@ def run_workflow(
     fmin: float | None = None,
     fmax: float | None = None,
     point: str | None = None,
+    figures: bool = False,
     **identify_options: Any,
 ) -> WorkflowResult:
     """Identify the beam from the recording, then design every case of the design file on it.
@@ -204,6 +218,9 @@ def run_workflow(
         Extraction bands [Hz] (see :func:`ident.update.identification.identify`).
     point : str, optional, keyword-only
         Recovery row of the time histories (see :func:`design.studies.study.design_study`).
+    figures : bool, keyword-only
+        Also draw the study's figures (``WorkflowResult.figures``), each as soon as its data
+        exist, in worker processes beside the numerics (the module notes).
     **identify_options
         Further keyword arguments of :func:`ident.update.identification.identify` (runs,
         measured DOFs, FRF estimation).
@@ -212,24 +229,49 @@ def run_workflow(
         cases = design
     else:
         cases = load_design_file(design if design is not None else default_design_file())
-    ident_result = identify(recording, beam, bands=bands, fmin=fmin, fmax=fmax,
-                            **identify_options)
-    study = design_study(ident_result.model, cases, point=point)
-    record = {
-        "producer": "piezo run",
-        "version": package_version(),
-        "inputs": {
-            "recording": {"path": Path(recording).name, "sha256": file_sha256(recording)},
-            "beam": {"path": Path(beam).name, "sha256": file_sha256(beam)},
-            "design": {"path": cases.source, "sha256": cases.sha256},
-        },
-        "bands [Hz]": [list(b) for b in bands] if bands else [[fmin, fmax]],
-        "identified model": ident_result.model.provenance_dict(),
-        "design": study.record,
-    }
-    return WorkflowResult(identification=ident_result, study=study,
-                          table6=table6_comparison(study), record=record,
-                          authority=authority_table(ident_result))
+    drawer = FigureDrawer() if figures else None
+    with drawer if drawer is not None else contextlib.nullcontext():
+        ident_result = identify(recording, beam, bands=bands, fmin=fmin, fmax=fmax,
+                                **identify_options)
+
+        def draw(study: DesignStudy) -> None:  # every figure whose data exist, not drawn yet
+            if drawer is None:
+                return
+            for name in STUDY_FIGURES:
+                if name not in drawer.submitted and (name != "tradeoff"
+                                                     or study.tradeoff is not None):
+                    drawer.submit(name, STUDY_FIGURES[name], _figure_study(study, name))
+
+        study = design_study(ident_result.model, cases, point=point, on_cases=draw)
+        draw(study)
+        record = {
+            "producer": "piezo run",
+            "version": package_version(),
+            "inputs": {
+                "recording": {"path": Path(recording).name, "sha256": file_sha256(recording)},
+                "beam": {"path": Path(beam).name, "sha256": file_sha256(beam)},
+                "design": {"path": cases.source, "sha256": cases.sha256},
+            },
+            "bands [Hz]": [list(b) for b in bands] if bands else [[fmin, fmax]],
+            "identified model": ident_result.model.provenance_dict(),
+            "design": study.record,
+        }
+        table6, authority = table6_comparison(study), authority_table(ident_result)
+        pngs = None if drawer is None else drawer.results()
+    return WorkflowResult(identification=ident_result, study=study, table6=table6,
+                          record=record, authority=authority, figures=pngs)
+
+
+def _figure_study(study: DesignStudy, name: str) -> DesignStudy:
+    """``study`` as figure ``name`` of :data:`~design.studies.study.STUDY_FIGURES` reads it,
+    cheap to pickle to a worker: of the time histories only the time and the quantity the
+    figure draws (``tip_velocity``: ``z``, ``actuator_inputs``: ``u``; the others none)."""
+    drawn = {"tip_velocity": "z", "actuator_inputs": "u"}.get(name)
+    if drawn is None:
+        return replace(study, responses={})
+    return replace(study, responses={
+        key: replace(r, **{q: getattr(r, q)[:, :0] for q in ("x", "y", "u", "z") if q != drawn})
+        for key, r in study.responses.items()})
 
 
 def _report(result: WorkflowResult) -> str:
@@ -322,8 +364,10 @@ def write_workflow(result: WorkflowResult, out: str | os.PathLike[str]) -> list[
         csv_text, md_text = render_table(result.table6, title="Table 6 beside the regenerated")
         files["table6.csv"] = csv_text.encode()
         files["table6.md"] = md_text.encode()
-    for name, fig in study_figures(study).items():
-        files[f"{name}.png"] = figure_png(fig)
+    pngs = result.figures if result.figures is not None else {
+        name: figure_png(fig) for name, fig in study_figures(study).items()}
+    for name, png in pngs.items():
+        files[f"{name}.png"] = png
     files["report.md"] = _report(result).encode()
     files["run.json"] = (json.dumps(result.record, indent=2, sort_keys=True) + "\n").encode()
     return write_files(out, files, stale=("table6.csv", "table6.md", "authority.csv",

@@ -12,7 +12,7 @@ config
 errors
     The project's exception hierarchy.
 figures
-    Figures: a new axes (or the one given) and a figure as PNG, written atomically.
+    Figures: a new axes (or the one given), a figure as PNG (written atomically), and figures.
 lazy
     Lazy package namespaces (PEP 562).
 limits
@@ -53,10 +53,13 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "NumericalError": "ident.foundation.errors",
     "PiezoError": "ident.foundation.errors",
     "DISPLAY_COLUMNS": "ident.foundation.figures",
+    "FIGURE_PROCESSES_ENV": "ident.foundation.figures",
+    "FigureDrawer": "ident.foundation.figures",
     "MARGINS": "ident.foundation.figures",
     "axes": "ident.foundation.figures",
     "envelope": "ident.foundation.figures",
     "figure_png": "ident.foundation.figures",
+    "figure_processes": "ident.foundation.figures",
     "minor_ticks_in_view": "ident.foundation.figures",
     "new_figure": "ident.foundation.figures",
     "lazy_exports": "ident.foundation.lazy",

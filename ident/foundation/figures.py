@@ -1,4 +1,5 @@
-"""Figures: a new axes (or the one given) and a figure as PNG, written atomically.
+"""Figures: a new axes (or the one given), a figure as PNG (written atomically), and figures
+drawn in worker processes beside the caller's own work (:class:`FigureDrawer`).
 
 Every plotting function of the project takes ``ax=None`` and draws on :func:`axes` of it, and
 every figure leaves as PNG through :func:`figure_png`: the bytes, for outputs staged with
@@ -20,6 +21,15 @@ margins cost nothing to compute, and :func:`figure_png` draws a figure once wher
 ``Figure.savefig`` draws a figure with a layout engine twice (``benchmarks/bench_run.py
 --profile`` compares both). A figure that needs measured margins (long tick labels, a legend
 outside the axes) asks ``new_figure(..., layout="constrained")``.
+
+Drawing beside the numerics: a figure costs CPU in matplotlib (axes, ticks, text, the Agg
+rasterizer, the PNG encoder) that nothing else waits for. :class:`FigureDrawer` forks worker
+processes that import matplotlib and draw while the caller computes: ``submit`` a function that
+makes a figure and its (picklable) arguments as soon as they exist, and ``results`` gives the
+PNG bytes, each the same bytes as :func:`figure_png` of the same figure drawn here. With
+``processes=0`` (the environment variable ``PIEZO_FIGURE_PROCESSES=0``, one CPU, or no
+``fork``) each figure is drawn when it is submitted, in this process. ``piezo run`` drew its
+four figures this way beside the trade-off sweep (issue 15; ``benchmarks/bench_run.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +37,11 @@ from __future__ import annotations
 import functools
 import io
 import os
+import queue
+import sys
+import threading
+import traceback
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from ident.foundation.atomic import atomic_write_bytes
@@ -37,8 +52,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 
-__all__ = ["DISPLAY_COLUMNS", "MARGINS", "axes", "envelope", "figure_png", "minor_ticks_in_view",
-           "new_figure"]
+__all__ = ["DISPLAY_COLUMNS", "FIGURE_PROCESSES_ENV", "MARGINS", "FigureDrawer", "axes",
+           "envelope", "figure_png", "figure_processes", "minor_ticks_in_view", "new_figure"]
 
 # Fixed margins [in] at a 10 pt font, for axes with tick labels and axis labels on the left
 # and at the bottom: room for a y label and tick labels of up to 8 characters ("-0.00025",
@@ -276,3 +291,356 @@ def figure_png(
     if path is not None:
         atomic_write_bytes(path, data)
     return data
+
+
+FIGURE_PROCESSES_ENV = "PIEZO_FIGURE_PROCESSES"
+
+
+def figure_processes(environ: Any = None, *, default: int = 2) -> int:
+    """The number of worker processes :class:`FigureDrawer` starts (0: draw in this process).
+
+    ``PIEZO_FIGURE_PROCESSES`` (:data:`FIGURE_PROCESSES_ENV`) if set; else ``default``, or 0
+    where processes cannot be forked (not POSIX) or the machine has one CPU (the workers would
+    only take turns with the caller).
+
+    Raises
+    ------
+    InputError
+        ``PIEZO_FIGURE_PROCESSES`` is not a whole number >= 0; the message quotes it.
+    """
+    environ = os.environ if environ is None else environ
+    text = environ.get(FIGURE_PROCESSES_ENV)
+    if text is not None and text.strip():
+        try:
+            value = int(text)
+        except ValueError:
+            value = -1
+        if value < 0:
+            raise InputError(f"{FIGURE_PROCESSES_ENV} must be a whole number >= 0 (0: draw the "
+                             f"figures in the process itself), got {text!r}")
+        return value if _can_fork() else 0
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return default if _can_fork() and (cpus or 1) > 1 else 0
+
+
+def _can_fork() -> bool:
+    import multiprocessing
+
+    return sys.platform != "win32" and "fork" in multiprocessing.get_all_start_methods()
+
+
+class FigureDrawer:
+    """Figures drawn to PNG in worker processes while the caller goes on computing.
+
+    Parameters
+    ----------
+    processes : int, optional, keyword-only
+        Worker processes (default :func:`figure_processes`); 0 draws each figure in this
+        process when it is submitted.
+    dpi : int, keyword-only
+        Of :func:`figure_png`.
+
+    Notes
+    -----
+    The workers are forked when the drawer is made (they share what the caller imported and
+    import matplotlib themselves, while the caller computes). A task is a function that makes
+    a :class:`matplotlib.figure.Figure` from its arguments; function and arguments are pickled
+    to the worker (a module-level function, and data that pickle cheaply: pass what the figure
+    reads, not more). A task goes to the worker with the fewest unfinished tasks. An exception
+    in a worker is raised again by :meth:`results` (the same exception, so that an
+    :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out of
+    memory) leaves its figures to this process, which draws them in :meth:`results`. Leaving
+    the ``with`` block (or :meth:`close`) stops the workers; on an exception or Ctrl-C they are
+    terminated at once, and a worker whose caller is gone ends when its pipe closes, so none
+    outlives the caller.
+
+    Examples
+    --------
+    A task's function is pickled by reference: it must be importable (here :func:`axes`, whose
+    axes stands for its figure).
+
+    >>> from ident.foundation.figures import FigureDrawer, axes
+    >>> with FigureDrawer(processes=1) as drawer:
+    ...     drawer.submit("empty", axes, None)
+    ...     png = drawer.results()["empty"]
+    >>> png[:8] == b"\\x89PNG\\r\\n\\x1a\\n"
+    True
+    """
+
+    def __init__(self, *, processes: int | None = None, dpi: int = 150) -> None:
+        self.processes = figure_processes() if processes is None else int(processes)
+        if self.processes < 0:
+            raise InputError(f"processes must be >= 0, got {processes!r}")
+        self.dpi = dpi
+        self._order: list[str] = []
+        self._done: dict[str, bytes] = {}
+        # name -> (worker index, make, args) of every task sent and not yet answered
+        self._pending: dict[str, tuple[int, Callable[..., Any], tuple]] = {}
+        self._workers: list[tuple[Any, Any]] = []  # (process, connection)
+        # a thread per worker sends its tasks: the caller never waits for a worker to take one
+        # (a worker takes its next task when it has drawn the last)
+        self._queues: list[Any] = []
+        self._feeders: list[Any] = []
+        if self.processes:
+            self._start()
+
+    def _start(self) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        for _ in range(self.processes):
+            here, there = ctx.Pipe(duplex=True)
+            # the worker closes every connection end of this process it inherits (so that it
+            # sees the end of its pipe when this process is gone)
+            inherited = [conn for _, conn in self._workers] + [here]
+            proc = ctx.Process(target=_serve, args=(there, inherited, self.dpi), daemon=True,
+                               name="piezo-figures")
+            proc.start()
+            there.close()
+            self._workers.append((proc, here))
+        for proc, conn in self._workers:
+            tasks: queue.SimpleQueue = queue.SimpleQueue()
+            # a task that cannot be sent ends its worker: its figures are then drawn here
+            feeder = threading.Thread(target=_feed, args=(tasks, conn, True, _send_task,
+                                                          proc.terminate),
+                                      daemon=True, name="piezo-figures-feeder")
+            feeder.start()
+            self._queues.append(tasks)
+            self._feeders.append(feeder)
+
+    @property
+    def submitted(self) -> tuple[str, ...]:
+        """The names submitted so far, in order."""
+        return tuple(self._order)
+
+    def submit(self, name: str, make: Callable[..., Any], *args: Any) -> None:
+        """Draw ``make(*args)`` (a Figure, or an axes of one) to PNG as ``name``.
+
+        Raises
+        ------
+        InputError
+            ``name`` was submitted before.
+        pickle.PicklingError, TypeError, AttributeError
+            With workers: ``make`` or ``args`` do not pickle (a function defined inside
+            another, a lambda).
+        """
+        if name in self._order:
+            raise InputError(f"figure {name!r} was submitted twice")
+        self._order.append(name)
+        live = [k for k, (proc, _) in enumerate(self._workers) if proc is not None]
+        if not live:
+            self._done[name] = figure_png(make(*args), dpi=self.dpi)
+            return
+        self._collect(timeout=0.0)
+        load = {k: 0 for k in live}
+        for k, _, _ in self._pending.values():
+            load[k] = load.get(k, 0) + 1
+        worker = min(live, key=lambda k: (load.get(k, 0), k))
+        task = _pickle_task((name, make, args))  # here: what does not pickle raises here
+        self._pending[name] = (worker, make, args)
+        self._queues[worker].put(task)
+
+    def results(self) -> dict[str, bytes]:
+        """The PNG bytes of every figure submitted, by name in the order submitted (waits for
+        the workers; raises the first exception a figure raised)."""
+        while self._pending:
+            self._collect(timeout=None)
+        return {name: self._done[name] for name in self._order}
+
+    def _collect(self, *, timeout: float | None) -> None:
+        from multiprocessing.connection import wait
+
+        conns: dict[Any, int] = {
+            conn: k for k, (proc, conn) in enumerate(self._workers)
+            if proc is not None and any(w == k for w, _, _ in self._pending.values())}
+        if not conns:
+            return
+        ready: list[Any] = wait(list(conns), timeout=timeout)
+        for conn in ready:
+            k = conns[conn]
+            try:
+                kind, name, value = conn.recv()
+            except (EOFError, OSError):
+                self._lost(k)
+                continue
+            self._pending.pop(name, None)
+            if kind == "ok":
+                self._done[name] = value
+            else:
+                self.close(terminate=True)
+                raise value
+
+    def _lost(self, worker: int) -> None:
+        """Worker ``worker`` died: stop it, and draw its unanswered figures here."""
+        proc, conn = self._workers[worker]
+        if proc is not None:
+            proc.join(timeout=1.0)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            self._queues[worker].put(None)
+            self._feeders[worker].join()
+            conn.close()
+            self._workers[worker] = (None, conn)
+        for name, (k, make, args) in list(self._pending.items()):
+            if k == worker:
+                del self._pending[name]
+                self._done[name] = figure_png(make(*args), dpi=self.dpi)
+
+    def close(self, *, terminate: bool = False) -> None:
+        """Stop the workers: let them finish (or with ``terminate`` kill them) and wait."""
+        for k, (proc, conn) in enumerate(self._workers):
+            if proc is None:
+                continue
+            if terminate:
+                proc.terminate()
+            self._queues[k].put(None)  # the feeder sends it (asks the worker to end), and ends
+            self._feeders[k].join(timeout=None if terminate else 5.0)
+            proc.join(timeout=None if terminate else 5.0)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            conn.close()
+            self._workers[k] = (None, conn)
+
+    def __enter__(self) -> FigureDrawer:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        self.close(terminate=exc_type is not None)
+
+
+def _feed(items: queue.SimpleQueue, conn: Any, send_end: bool = True,
+          send: Callable[[Any, Any], None] | None = None,
+          failed: Callable[[], None] | None = None) -> None:
+    """Send each item of ``items`` over ``conn`` (by ``send``, default ``conn.send``) up to
+    ``None``, the end (sent too with ``send_end``: it asks a worker to end); call ``failed``
+    when an item cannot be sent (the other end is gone, or anything else)."""
+    while True:
+        item = items.get()
+        if item is None and not send_end:
+            return
+        try:
+            if send is None or item is None:
+                conn.send(item)
+            else:
+                send(conn, item)
+        except Exception:
+            if failed is not None:
+                failed()
+            return
+        if item is None:
+            return
+
+
+# Arrays of a task larger than this in all go to the worker through shared memory (a memfd
+# the worker maps: the figure reads them where they are), smaller ones inside the pickle.
+# Pickled through the pipe, the 94 MB of the time histories of piezo run took 0.3 s to send
+# and 0.6 s to receive (issue 15).
+_SHARED_BYTES = 1 << 20
+
+
+def _pickle_task(task: Any) -> tuple[bytes, list[memoryview]]:
+    """``task`` pickled (protocol 5), and its large arrays' data (out-of-band buffers, not
+    copied) when they add up to :data:`_SHARED_BYTES` or more and shared memory exists."""
+    import pickle
+
+    buffers: list[pickle.PickleBuffer] = []
+    head = pickle.dumps(task, protocol=5, buffer_callback=buffers.append)
+    raws = [b.raw() for b in buffers]
+    if sum(r.nbytes for r in raws) < _SHARED_BYTES or not hasattr(os, "memfd_create"):
+        return pickle.dumps(task, protocol=5), []
+    return head, raws
+
+
+def _send_task(conn: Any, task: tuple[bytes, list[memoryview]]) -> None:
+    """Send a task pickled by :func:`_pickle_task`: its large arrays written to a memfd whose
+    descriptor goes along (:func:`_receive_task`)."""
+    head, raws = task
+    if not raws:
+        conn.send(("inline", head))
+        return
+    from multiprocessing import reduction
+
+    size = sum(r.nbytes for r in raws)
+    fd = os.memfd_create("piezo-figure", os.MFD_CLOEXEC)
+    try:
+        os.ftruncate(fd, size)
+        spans, offset = [], 0
+        for raw in raws:
+            done = 0
+            while done < raw.nbytes:  # pwrite releases the GIL: the caller computes meanwhile
+                done += os.pwrite(fd, raw[done:], offset + done)
+            spans.append((offset, raw.nbytes))
+            offset += raw.nbytes
+        conn.send(("shared", head, spans, size))
+        reduction.send_handle(conn, fd, None)
+    finally:
+        os.close(fd)
+
+
+def _receive_task(conn: Any, message: Any) -> Any:
+    """The task of ``message`` (from :func:`_send_task`), its large arrays read-only views of
+    the shared memory."""
+    import mmap
+    import pickle
+
+    if message[0] == "inline":
+        return pickle.loads(message[1])
+    from multiprocessing import reduction
+
+    _, head, spans, size = message
+    fd = reduction.recv_handle(conn)
+    try:
+        shared = memoryview(mmap.mmap(fd, size, prot=mmap.PROT_READ))
+    finally:
+        os.close(fd)
+    return pickle.loads(head, buffers=[shared[a: a + n] for a, n in spans])
+
+
+def _serve(conn: Any, inherited: list[Any], dpi: int) -> None:
+    """A worker of :class:`FigureDrawer`: draw each task received, answer with the PNG bytes
+    or the exception; end when the pipe closes or on ``None``.
+
+    The answers are sent by a thread of their own: a worker drawing its next figure never
+    waits for the caller to read the last one (nor the caller, sending a task, for a worker
+    sending an answer: both would wait forever once the pipe's buffers are full)."""
+    try:
+        for other in inherited:
+            other.close()
+        answers: queue.SimpleQueue = queue.SimpleQueue()
+        sender = threading.Thread(target=_feed, args=(answers, conn, False), daemon=True,
+                                  name="piezo-figures-answers")
+        sender.start()
+        import matplotlib.figure  # noqa: F401  (while the caller computes)
+        from matplotlib.backends import backend_agg  # noqa: F401
+
+        while True:
+            try:
+                message = conn.recv()
+                if message is None:
+                    break
+                name, make, args = _receive_task(conn, message)
+            except (EOFError, OSError):
+                return
+            try:
+                reply: tuple = ("ok", name, figure_png(make(*args), dpi=dpi))
+            except Exception as exc:  # raised again by the caller
+                reply = ("error", name, _picklable(exc))
+            answers.put(reply)
+        answers.put(None)
+        sender.join()  # the last answers out before the process ends
+    except KeyboardInterrupt:  # Ctrl-C reaches the whole process group: the caller reports it
+        return
+
+
+def _picklable(exc: Exception) -> Exception:
+    """``exc`` if it survives pickling, else a RuntimeError with its type, text and traceback."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        text = "".join(traceback.format_exception(exc))
+        return RuntimeError(f"{type(exc).__name__}: {exc} (in a figure process)\n{text}")
