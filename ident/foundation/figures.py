@@ -427,11 +427,11 @@ class FigureDrawer:
         if name in self._order:
             raise InputError(f"figure {name!r} was submitted twice")
         self._order.append(name)
+        self._collect(timeout=0.0)  # answers in (and workers found dead) before choosing
         live = [k for k, (proc, _) in enumerate(self._workers) if proc is not None]
         if not live:
             self._done[name] = figure_png(make(*args), dpi=self.dpi)
             return
-        self._collect(timeout=0.0)
         load = {k: 0 for k in live}
         for k, _, _ in self._pending.values():
             load[k] = load.get(k, 0) + 1
@@ -453,6 +453,10 @@ class FigureDrawer:
         conns: dict[Any, int] = {
             conn: k for k, (proc, conn) in enumerate(self._workers)
             if proc is not None and any(w == k for w, _, _ in self._pending.values())}
+        for name, (k, make, args) in list(self._pending.items()):
+            if self._workers[k][0] is None:  # sent to a worker since gone: drawn here
+                del self._pending[name]
+                self._done[name] = figure_png(make(*args), dpi=self.dpi)
         if not conns:
             return
         ready: list[Any] = wait(list(conns), timeout=timeout)

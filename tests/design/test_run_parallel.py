@@ -1,0 +1,146 @@
+"""Figures drawn in worker processes (FigureDrawer, piezo run): the same bytes as drawn in the
+process itself, errors raised again as themselves, no worker outliving its drawer."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from design.studies.cases import parse_design
+from design.studies.study import STUDY_FIGURES, design_study, study_figures
+from design.studies.workflow import _figure_study
+from ident import StructuralModel
+from ident.foundation.errors import InputError
+from ident.foundation.figures import FigureDrawer, axes, figure_png, figure_processes
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def study():
+    """Two lightly damped rotations, two cases and a trade-off; time histories of 50,001
+    samples, long enough that the figures draw envelopes and the drawer shares the arrays
+    through memory (more than a megabyte)."""
+    M = np.diag([1.0, 2.0])
+    K = np.array([[300.0, -100.0], [-100.0, 200.0]])
+    model = StructuralModel(M=M, C=1e-3 * K, K=K, K_s=[[1.0, -1.0]], K_D=[[-1.0], [1.0]],
+                            recovery=[[0.5, 1.0]], recovery_labels=("tip",),
+                            provenance={"producer": "test"})
+    design = parse_design({
+        "version": 1, "duration": 0.5, "tradeoff": {"case": "energy", "voltage_limit": 1e-3},
+        "cases": [{"name": "energy", "Q": "identity"},
+                  {"name": "limited", "Q": "identity", "at_voltage_limit": True}]})
+    return design_study(model, design, dt=1e-5)
+
+
+@pytest.fixture(scope="module")
+def serial_pngs(study):
+    return {name: figure_png(fig) for name, fig in study_figures(study).items()}
+
+
+def _bad_figure(n):
+    raise InputError(f"figure {n}: no data")
+
+
+def _draw_in(drawer, study):
+    for name, make in STUDY_FIGURES.items():
+        drawer.submit(name, make, _figure_study(study, name))
+    return drawer.results()
+
+
+@pytest.mark.parametrize("processes", [0, 1, 2])
+def test_drawn_in_workers_or_here_the_same_bytes(study, serial_pngs, processes):
+    """Each figure, drawn from the study as a worker receives it (the time histories cut to
+    what the figure draws, large arrays through shared memory), is the same PNG file as
+    study_figures + figure_png of the whole study in this process."""
+    assert study.responses["energy"].t.size == 50_001
+    with FigureDrawer(processes=processes) as drawer:
+        pngs = _draw_in(drawer, study)
+    assert list(pngs) == list(serial_pngs)
+    for name, png in pngs.items():
+        assert png == serial_pngs[name], name
+
+
+def test_a_worker_error_is_raised_again_and_the_workers_end():
+    with FigureDrawer(processes=2) as drawer:
+        procs = [proc for proc, _ in drawer._workers]
+        drawer.submit("fine", axes, None)
+        drawer.submit("bad", _bad_figure, 3)
+        with pytest.raises(InputError, match="figure 3: no data"):
+            drawer.results()
+    assert not any(proc.is_alive() for proc in procs)
+
+
+def test_what_does_not_pickle_raises_at_submit():
+    with FigureDrawer(processes=1) as drawer, pytest.raises(Exception, match="pickle"):
+        drawer.submit("lambda", lambda: None)
+
+
+def test_an_exception_in_the_block_ends_the_workers():
+    with pytest.raises(RuntimeError, match="numerics failed"):  # noqa: PT012
+        with FigureDrawer(processes=2) as drawer:
+            procs = [proc for proc, _ in drawer._workers]
+            drawer.submit("empty", axes, None)
+            raise RuntimeError("numerics failed")
+    assert not any(proc.is_alive() for proc in procs)
+
+
+def test_a_killed_worker_leaves_its_figures_to_this_process(study, serial_pngs):
+    with FigureDrawer(processes=1) as drawer:
+        proc = drawer._workers[0][0]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join()
+        pngs = _draw_in(drawer, study)
+    assert pngs == serial_pngs
+
+
+def test_figure_processes_from_the_environment():
+    assert figure_processes({"PIEZO_FIGURE_PROCESSES": "0"}) == 0
+    assert figure_processes({"PIEZO_FIGURE_PROCESSES": "3"}) == 3
+    assert figure_processes({}, default=2) in (0, 2)  # 0 on one CPU
+    for bad in ("-1", "two", "1.5"):
+        with pytest.raises(InputError, match=f"PIEZO_FIGURE_PROCESSES must be a whole number "
+                                             f">= 0 .*got '{bad}'"):
+            figure_processes({"PIEZO_FIGURE_PROCESSES": bad})
+
+
+def test_piezo_run_bad_figure_processes_is_one_line(tmp_path):
+    out = tmp_path / "out"
+    env = {**os.environ, "PIEZO_FIGURE_PROCESSES": "many",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run(
+        [sys.executable, "-m", "design", "run", str(REPO / "data/recording/paper_beam_test.mcap"),
+         "--beam", str(REPO / "data/beam/paper_beam.toml"), "--fmin", "10", "--fmax", "3900",
+         "--out", str(out)], capture_output=True, text=True, env=env, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr == ("piezo: error: PIEZO_FIGURE_PROCESSES must be a whole number >= 0 "
+                           "(0: draw the figures in the process itself), got 'many'\n")
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_piezo_run_in_workers_and_here_writes_the_same_files(tmp_path):
+    """piezo run on the shipped data: every file the same, drawn in two workers or in the
+    process itself (the figures' bytes, and the tables and reports that do not depend on
+    where the figures were drawn)."""
+    outs = {}
+    for processes in ("2", "0"):
+        outs[processes] = tmp_path / f"out{processes}"
+        env = {**os.environ, "PIEZO_FIGURE_PROCESSES": processes, "PYTHONPATH": os.pathsep.join(
+            filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+        subprocess.run(
+            [sys.executable, "-m", "design", "run",
+             str(REPO / "data/recording/paper_beam_test.mcap"), "--beam",
+             str(REPO / "data/beam/paper_beam.toml"), "--fmin", "10", "--fmax", "3900",
+             "--out", str(outs[processes])], capture_output=True, env=env, check=True)
+    names = sorted(p.name for p in outs["2"].iterdir())
+    assert names == sorted(p.name for p in outs["0"].iterdir())
+    assert {"tip_velocity.png", "actuator_inputs.png", "damping.png", "tradeoff.png"} <= set(names)
+    for name in names:
+        assert (outs["2"] / name).read_bytes() == (outs["0"] / name).read_bytes(), name
