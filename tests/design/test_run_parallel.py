@@ -83,7 +83,7 @@ def test_what_does_not_pickle_raises_at_submit():
 
 
 def test_an_exception_in_the_block_ends_the_workers():
-    with pytest.raises(RuntimeError, match="numerics failed"):  # noqa: PT012
+    with pytest.raises(RuntimeError, match="numerics failed"):
         with FigureDrawer(processes=2) as drawer:
             procs = [proc for proc, _ in drawer._workers]
             drawer.submit("empty", axes, None)
