@@ -1,14 +1,18 @@
 """Benchmark: ``piezo run`` on the shipped data, idle and beside two busy processes.
 
 ``piezo run data/recording/paper_beam_test.mcap --beam data/beam/paper_beam.toml --fmin 10
---fmax 3900 --out TMP``, each run in a fresh interpreter, in three BLAS settings interleaved
+--fmax 3900 --out TMP``, each run in a fresh interpreter, in five settings interleaved
 ``--runs`` times, so that whatever else the machine does slows each alike:
 
 - ``one thread``: ``OPENBLAS_NUM_THREADS=1`` (the reference of the ratios);
 - ``piezo``: no BLAS variable set, what a user gets (the CLI's one BLAS thread,
-  ``ident.foundation.threads``);
+  ``ident.foundation.threads``, and its figures drawn in two worker processes beside the
+  numerics, ``ident.foundation.figures.FigureDrawer``);
 - ``BLAS default``: ``PIEZO_BLAS_THREADS=0``, the BLAS library's own thread count (one per
-  core), what piezo ran with before it limited the threads.
+  core), what piezo ran with before it limited the threads;
+- ``figures here``: one BLAS thread and ``PIEZO_FIGURE_PROCESSES=0``, the figures drawn in the
+  process itself after the numerics (what piezo did before it overlapped them);
+- ``1 figure process``: one BLAS thread, one worker process for the figures.
 
 Each condition runs idle and then beside two busy processes (``python -c "while 1: pass"``,
 started here and stopped at its end). Printed: median and minimum wall time and the ratio of
@@ -16,9 +20,10 @@ the medians to ``one thread`` in the same condition. Targets: ``piezo`` at most 
 within 1.2 x ``one thread`` beside the busy processes.
 
 ``--profile`` also times the stages of the run inside one interpreter (imports, then each
-step of identification, design, figures and the rest of the output), idle and loaded, medians
-of ``--runs``; and the three figures drawn as before (constrained layout, ``Figure.savefig``)
-beside as now (fixed margins, ``figure_png``), same run.
+step of identification, design, the figures' hand-over to the workers and the wait for them
+after the numerics, the output), idle and loaded, medians of ``--runs``; and, same
+interpreter, the four figures drawn again in the process itself: the drawing the workers hide
+(the overlap is that time less the wait).
 
 Run:  python benchmarks/bench_run.py [--runs 5] [--profile] [--no-load]
 """
@@ -45,9 +50,11 @@ BEAM = REPO / "data" / "beam" / "paper_beam.toml"
 IDLE_TARGET = 2.0  # s
 LOAD_TARGET = 1.2  # x one thread
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "OMP_NUM_THREADS",
-             "PIEZO_BLAS_THREADS")
+             "PIEZO_BLAS_THREADS", "PIEZO_FIGURE_PROCESSES")
 SETTINGS = {"one thread": {"OPENBLAS_NUM_THREADS": "1"}, "piezo": {},
-            "BLAS default": {"PIEZO_BLAS_THREADS": "0"}}
+            "BLAS default": {"PIEZO_BLAS_THREADS": "0"},
+            "figures here": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "0"},
+            "1 figure process": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "1"}}
 
 
 def base_env() -> dict[str, str]:
@@ -83,13 +90,17 @@ def wall_times(runs: int, tmp: Path) -> dict[str, list[float]]:
             env = {**base_env(), **extra}
             t = time.perf_counter()
             subprocess.run(run_argv(tmp / f"out{i}"), check=True, stdout=subprocess.DEVNULL,
-                           env=env, cwd=REPO)
+                           stderr=subprocess.DEVNULL, env=env, cwd=REPO)
             times[name].append(time.perf_counter() - t)
     return times
 
 
 # The stages of one run inside one interpreter: the functions piezo run calls, wrapped to add
-# up their time (nested ones are inside their caller's time), printed as JSON.
+# up their time (nested ones are inside their caller's time), printed as JSON. The figures are
+# drawn as piezo run draws them (run_workflow(figures=True): worker processes unless
+# PIEZO_FIGURE_PROCESSES=0); "figures: waited for" is what the run waits for them after its
+# numerics, "figures drawn here" the same four drawn afterwards in this process (warm), what
+# the overlap hides.
 _STAGES = r"""
 import json, sys, time
 T = {}
@@ -104,7 +115,9 @@ t = mark("import pandas", t)
 import design.studies.workflow as wf
 import ident.update.identification as idn
 import ident.modal.extraction as ex
+import ident.modal.automatic as am
 import design.studies.study as st
+import ident.foundation.figures as ff
 t = mark("import the workflow (project, scipy.optimize, mcap)", t)
 from ident.foundation.threads import blas_threads, cli_blas_threads
 
@@ -122,44 +135,31 @@ def timed(module, name, label):
 
 timed(idn, "build_model", "identify: a-priori FE model")
 timed(idn, "frf_from_recording", "identify: read recording + FRFs")
-timed(idn, "extract_modes", "identify: modal extraction (ident/modal)")
-timed(ex, "refine_poles", "identify:   of it refine_poles (ident/modal)")
+timed(idn, "automatic_modes", "identify: automatic modal extraction (ident/modal)")
+timed(am, "lscf_diagram", "identify:   of it LSCF stabilization diagrams")
 timed(idn, "update_model", "identify: equation-error update")
 timed(idn, "scale_to_residues", "identify: residue scaling")
 timed(wf, "identify", "identify (total)")
+timed(wf, "FigureDrawer", "figures: start the workers (fork)")
 timed(wf, "design_study", "design (total)")
 timed(st, "weight_for_voltage", "design: cases scaled to the voltage limit")
 timed(st, "initial_response", "design: time histories")
 timed(st, "tradeoff", "design: trade-off sweep")
-timed(wf, "study_figures", "figures: make (incl. import matplotlib)")
-timed(wf, "figure_png", "figures: draw PNG")
-timed(wf, "write_workflow", "write outputs (total, incl. figures)")
+timed(ff.FigureDrawer, "submit", "figures: submit (pickle, send)")
+timed(ff.FigureDrawer, "results", "figures: waited for, after the numerics")
+timed(wf, "write_workflow", "write outputs (tables, reports, files)")
 with blas_threads(cli_blas_threads()):
     s = time.perf_counter()
-    result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0)
+    result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0, figures=True)
     written = wf.write_workflow(result, sys.argv[3])
     T["run (total, after imports)"] = time.perf_counter() - s
     T["process (total)"] = time.perf_counter() - t0
-    if len(sys.argv) > 4:  # the figures as before: constrained layout, savefig's two draws
-        import io
-        from matplotlib.figure import Figure
+    if len(sys.argv) > 4:  # the same figures drawn here, afterwards: what the workers hide
         from ident.foundation.figures import figure_png
-        now = st.new_figure
-        for _ in range(2):  # before, now, before, now: the better of two each
-            s = time.perf_counter()
-            st.new_figure = lambda size, **kw: Figure(figsize=size, layout="constrained", **kw)
-            for fig in st.study_figures(result.study).values():
-                fig.savefig(io.BytesIO(), format="png", dpi=150)
-            t = time.perf_counter() - s
-            key = "figures as before: constrained + savefig"
-            T[key] = min(T.get(key, t), t)
-            st.new_figure = now
-            s = time.perf_counter()
-            for fig in st.study_figures(result.study).values():
-                figure_png(fig)
-            t = time.perf_counter() - s
-            key = "figures as now: fixed + figure_png"
-            T[key] = min(T.get(key, t), t)
+        s = time.perf_counter()
+        for fig in st.study_figures(result.study).values():
+            figure_png(fig)
+        T["figures drawn here afterwards (make + draw, warm)"] = time.perf_counter() - s
 print(json.dumps(T))
 """
 
@@ -196,7 +196,7 @@ def main() -> None:
     conditions = [("idle", 0)] + ([] if args.no_load else [("two busy processes", 2)])
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run(run_argv(Path(tmp) / "warm"), check=True, stdout=subprocess.DEVNULL,
-                       env=base_env(), cwd=REPO)  # the file cache and the bytecode
+                       stderr=subprocess.DEVNULL, env=base_env(), cwd=REPO)  # the file cache and the bytecode
         for label, n_busy in conditions:
             with busy(n_busy):
                 table = summary(wall_times(args.runs, Path(tmp)))

@@ -616,8 +616,7 @@ def _serve(conn: Any, inherited: list[Any], dpi: int) -> None:
         sender = threading.Thread(target=_feed, args=(answers, conn, False), daemon=True,
                                   name="piezo-figures-answers")
         sender.start()
-        import matplotlib.figure  # noqa: F401  (while the caller computes)
-        from matplotlib.backends import backend_agg  # noqa: F401
+        _warm_up(dpi)  # while the caller computes
 
         while True:
             try:
@@ -636,6 +635,26 @@ def _serve(conn: Any, inherited: list[Any], dpi: int) -> None:
         sender.join()  # the last answers out before the process ends
     except KeyboardInterrupt:  # Ctrl-C reaches the whole process group: the caller reports it
         return
+
+
+def _warm_up(dpi: int) -> None:
+    """Import matplotlib and draw a small figure of what the project's figures hold (log axes
+    with math-text tick labels, markers, a legend, a title): the fonts loaded, the math-text
+    parser built and the caches filled before the first figure of the caller arrives. The
+    first figure drawn in a process took 0.3-0.6 s longer than the same drawn again (issue 15).
+    Drawing it changes nothing that a later figure shows (the tests compare the bytes)."""
+    fig = new_figure((3.0, 2.0))
+    ax = fig.add_subplot()
+    ax.plot([1e-3, 1.0, 1e2], [1e-2, 2e-2, 1e-1], "o-", ms=3, label="warm")
+    ax.plot([1e-2], [3e-2], "x", label="up")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.25)
+    ax.set_title("warm up", fontsize=9, loc="left")
+    ax.set_xlabel("x [-]")
+    ax.set_ylabel("y [-]")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure_png(fig, dpi=dpi)
 
 
 def _picklable(exc: Exception) -> Exception:
