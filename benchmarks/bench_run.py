@@ -195,8 +195,9 @@ def main() -> None:
 
     conditions = [("idle", 0)] + ([] if args.no_load else [("two busy processes", 2)])
     with tempfile.TemporaryDirectory() as tmp:
+        # the file cache and the bytecode
         subprocess.run(run_argv(Path(tmp) / "warm"), check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, env=base_env(), cwd=REPO)  # the file cache and the bytecode
+                       stderr=subprocess.DEVNULL, env=base_env(), cwd=REPO)
         for label, n_busy in conditions:
             with busy(n_busy):
                 table = summary(wall_times(args.runs, Path(tmp)))
