@@ -50,7 +50,8 @@ _EPILOG = (
     "environment variable PIEZO_MAX_MEMORY (e.g. 32G) raises the limit. BLAS runs on one "
     "thread (faster for these small matrices on a busy machine); PIEZO_BLAS_THREADS=N sets N "
     "threads, 0 the BLAS library's default (also when OPENBLAS_NUM_THREADS or OMP_NUM_THREADS "
-    "is set)."
+    "is set). piezo run draws its figures in worker processes beside the numerics; "
+    "PIEZO_FIGURE_PROCESSES=N sets N workers, 0 draws them in the process itself."
 )
 
 
