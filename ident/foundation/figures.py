@@ -349,7 +349,8 @@ class FigureDrawer:
     reads, not more). A task goes to the worker with the fewest unfinished tasks. An exception
     in a worker is raised again by :meth:`results` (the same exception, so that an
     :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out of
-    memory) leaves its figures to this process, which draws them in :meth:`results`. Leaving
+    memory) leaves its figures to this process, which draws them in :meth:`results`; where no
+    worker can be started (a daemonic process may have none) all are drawn here. Leaving
     the ``with`` block (or :meth:`close`) stops the workers; on an exception or Ctrl-C they are
     terminated at once, and a worker whose caller is gone ends when its pipe closes, so none
     outlives the caller.
@@ -382,7 +383,11 @@ class FigureDrawer:
         self._queues: list[Any] = []
         self._feeders: list[Any] = []
         if self.processes:
-            self._start()
+            try:
+                self._start()
+            except (AssertionError, OSError):  # a daemonic caller (no children), no processes
+                self.close(terminate=True)
+                self._workers, self._queues, self._feeders = [], [], []
 
     def _start(self) -> None:
         import multiprocessing
@@ -498,8 +503,9 @@ class FigureDrawer:
                 continue
             if terminate:
                 proc.terminate()
-            self._queues[k].put(None)  # the feeder sends it (asks the worker to end), and ends
-            self._feeders[k].join(timeout=None if terminate else 5.0)
+            if k < len(self._feeders):  # the feeder sends it (asks the worker to end), and ends
+                self._queues[k].put(None)
+                self._feeders[k].join(timeout=None if terminate else 5.0)
             proc.join(timeout=None if terminate else 5.0)
             if proc.is_alive():
                 proc.terminate()

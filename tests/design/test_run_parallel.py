@@ -144,3 +144,20 @@ def test_piezo_run_in_workers_and_here_writes_the_same_files(tmp_path):
     assert {"tip_velocity.png", "actuator_inputs.png", "damping.png", "tradeoff.png"} <= set(names)
     for name in names:
         assert (outs["2"] / name).read_bytes() == (outs["0"] / name).read_bytes(), name
+
+
+def _draw_in_a_daemon(_):
+    with FigureDrawer(processes=2) as drawer:
+        drawer.submit("empty", axes, None)
+        return drawer.results()["empty"], len(drawer._workers)
+
+
+def test_a_daemonic_process_draws_here():
+    """A daemonic process (a multiprocessing pool's worker) may start no processes of its own:
+    the drawer draws in it instead."""
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        [(png, workers)] = pool.map(_draw_in_a_daemon, [0])
+    assert workers == 0
+    assert png == figure_png(axes(None))
