@@ -323,7 +323,12 @@ def plot_tradeoff(
         ax.set_xlim(right=max(ax.get_xlim()[1], 1.6 * band[1]))
     ax.set_yscale("log")
     f = result.omega_open[mode - 1] / (2 * np.pi)
-    ax.set_title(f"mode {mode} ({f:.4g} Hz)", fontsize=9)
+    # the title where matplotlib would put it: above the axes (log axes have no offset text to
+    # dodge), unless ticks or a label sit on top; given, it is not placed again at every draw
+    # (measuring the axis' tick labels, a sixth of the trade-off figure's drawing, issue 15)
+    top = (ax.xaxis.get_ticks_position() in ("top", "unknown")
+           or ax.xaxis.get_label_position() == "top")
+    ax.set_title(f"mode {mode} ({f:.4g} Hz)", fontsize=9, y=None if top else 1.0)
     ax.set_xlabel("largest actuator rms voltage [V]")
     ax.set_ylabel("zeta [-]")
     ax.grid(True, which="both", alpha=0.25)
