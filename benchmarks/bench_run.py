@@ -6,13 +6,13 @@
 
 - ``one thread``: ``OPENBLAS_NUM_THREADS=1`` (the reference of the ratios);
 - ``piezo``: no BLAS variable set, what a user gets (the CLI's one BLAS thread,
-  ``ident.foundation.threads``, and its figures drawn in two worker processes beside the
+  ``ident.foundation.threads``, and its figures drawn in a worker process beside the
   numerics, ``ident.foundation.figures.FigureDrawer``);
 - ``BLAS default``: ``PIEZO_BLAS_THREADS=0``, the BLAS library's own thread count (one per
   core), what piezo ran with before it limited the threads;
 - ``figures here``: one BLAS thread and ``PIEZO_FIGURE_PROCESSES=0``, the figures drawn in the
   process itself after the numerics (what piezo did before it overlapped them);
-- ``1 figure process``: one BLAS thread, one worker process for the figures.
+- ``2 figure processes``: one BLAS thread, two worker processes for the figures.
 
 Each condition runs idle and then beside two busy processes (``python -c "while 1: pass"``,
 started here and stopped at its end). Printed: median and minimum wall time and the ratio of
@@ -54,7 +54,7 @@ BLAS_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "OMP
 SETTINGS = {"one thread": {"OPENBLAS_NUM_THREADS": "1"}, "piezo": {},
             "BLAS default": {"PIEZO_BLAS_THREADS": "0"},
             "figures here": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "0"},
-            "1 figure process": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "1"}}
+            "2 figure processes": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "2"}}
 
 
 def base_env() -> dict[str, str]:

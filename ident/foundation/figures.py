@@ -296,12 +296,15 @@ def figure_png(
 FIGURE_PROCESSES_ENV = "PIEZO_FIGURE_PROCESSES"
 
 
-def figure_processes(environ: Any = None, *, default: int = 2) -> int:
+def figure_processes(environ: Any = None, *, default: int = 1) -> int:
     """The number of worker processes :class:`FigureDrawer` starts (0: draw in this process).
 
     ``PIEZO_FIGURE_PROCESSES`` (:data:`FIGURE_PROCESSES_ENV`) if set; else ``default``, or 0
     where processes cannot be forked (not POSIX) or the machine has one CPU (the workers would
-    only take turns with the caller).
+    only take turns with the caller). One worker by default: on the 2-core machines of issue 15,
+    shared with other work, ``piezo run`` took 4.3-4.6 s with one, 4.9-5.1 s with two and
+    5.2-5.8 s with none (the second worker's matplotlib import and warm-up cost more CPU than
+    its drawing saves when no core is idle; ``benchmarks/bench_run.py``).
 
     Raises
     ------

@@ -161,3 +161,35 @@ def test_a_daemonic_process_draws_here():
         [(png, workers)] = pool.map(_draw_in_a_daemon, [0])
     assert workers == 0
     assert png == figure_png(axes(None))
+
+
+def test_ctrl_c_during_piezo_run_leaves_no_process(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while the figure
+    workers are running: exit 130 with one line, and no process of the group is left."""
+    import time
+
+    env = {**os.environ, "PIEZO_FIGURE_PROCESSES": "2", "PYTHONPATH": os.pathsep.join(
+        filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "design", "run", str(REPO / "data/recording/paper_beam_test.mcap"),
+         "--beam", str(REPO / "data/beam/paper_beam.toml"), "--fmin", "10", "--fmax", "3900",
+         "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env=env, start_new_session=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # until the workers exist (children of the command)
+        children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+        if children.exists() and len(children.read_text().split()) >= 2:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("piezo run started no figure workers")
+    workers = [int(p) for p in children.read_text().split()]
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1] == "piezo: interrupted"
+    time.sleep(0.2)
+    for pid in workers:  # gone, not orphaned (a zombie would be reaped by init)
+        status = Path(f"/proc/{pid}/status")
+        assert not status.exists() or "State:\tZ" in status.read_text(), pid
+    assert not (tmp_path / "out").exists()
