@@ -50,7 +50,8 @@ _EPILOG = (
     "environment variable PIEZO_MAX_MEMORY (e.g. 32G) raises the limit. BLAS runs on one "
     "thread (faster for these small matrices on a busy machine); PIEZO_BLAS_THREADS=N sets N "
     "threads, 0 the BLAS library's default (also when OPENBLAS_NUM_THREADS or OMP_NUM_THREADS "
-    "is set)."
+    "is set). piezo run draws its figures in worker processes beside the numerics; "
+    "PIEZO_FIGURE_PROCESSES=N sets N workers, 0 draws them in the process itself."
 )
 
 
@@ -187,9 +188,10 @@ def _run(args: argparse.Namespace) -> int:
     _check_folder(args, (*_FOLDER_FILES, ".npz"), recording="the input recording RECORDING",
                   beam="the beam description --beam", design="the design file --design")
     options = ident.cli.identification_options(args)
+    # the figures drawn in worker processes beside the numerics (PIEZO_FIGURE_PROCESSES=0: here)
     result = ident.cli.warn_lines(lambda: run_workflow(args.recording, args.beam,
                                                        design=args.design, point=args.point,
-                                                       **options))
+                                                       figures=True, **options))
     written = write_workflow(result, args.out)
     print(workflow_summary(result))  # fits 100 columns; the full tables are in the files
     from design.analysis.tables import wrap_lines
