@@ -279,7 +279,16 @@ def _padding(k: int):
 
 
 def _step(Ac: np.ndarray) -> float:
-    return 2 * np.pi / (20 * float(np.max(np.abs(np.linalg.eigvals(Ac)))))
+    """20 samples per period of the fastest oscillating mode of ``Ac`` (zeta below 1/sqrt 2).
+
+    The histories are propagated exactly (the matrix exponential) at any step; the step only
+    sets what they resolve. A pole that only decays does not oscillate: on the shipped beam
+    the voltage-limited cases make one of 6.8e4 Hz, a transient of 2 us, which at 20 samples
+    per "period" made 368,549 samples a history where 24,000 resolve every oscillation."""
+    lam = np.linalg.eigvals(Ac)
+    waves = lam[np.abs(lam.imag) > np.abs(lam.real)]
+    fastest = float(np.max(np.abs(waves if waves.size else lam)))
+    return 2 * np.pi / (20 * fastest)
 
 
 def gain_table(study: DesignStudy) -> pd.DataFrame:
