@@ -442,9 +442,17 @@ def identify(
     scaling = scale_to_residues(updated.model, modes) if scale == "residues" else None
     fit = None
     if scaling is not None:
-        fit = fit_to_residues(scaling.model, _residues_at(frf_all, raw, parts, spans,
-                                                          use, rec_path.name))
-        residual = _out_of_band_residual(frf_all, raw, spans, fit.model)
+        try:
+            fit = fit_to_residues(scaling.model, _residues_at(frf_all, raw, parts, spans,
+                                                              use, rec_path.name))
+        except InputError as exc:  # e.g. a least-squares update that moved a mode
+            notes.append(f"outputs and actuators not fitted to the residues: {exc}")
+    if fit is not None:
+        try:
+            residual = _out_of_band_residual(frf_all, raw, spans, fit.model)
+        except InputError as exc:  # too few lines at the band's top
+            residual = None
+            notes.append(f"the piezo sensors' out-of-band residual was not fitted: {exc}")
         if residual is not None:
             provenance = fit.model.provenance_dict()
             provenance["out-of-band residual"] = residual
