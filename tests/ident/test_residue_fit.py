@@ -192,3 +192,17 @@ def test_pseudo_mode_takes_up_the_modes_above_the_band():
     plain = lsfd(frf, lam, fmin=375.0, fmax=1500.0)  # the upper residual term alone: 116 %
     assert np.abs(plain["residuals"][3] / plain["omega_c"] - exact).max() \
         > 0.5 * np.abs(exact).max()
+
+
+def test_identify_keeps_its_model_where_the_fit_cannot_be_made(data_dir):
+    """Complex shapes with the least-squares update move mode 4 of the shipped test by more
+    than 1 %: identify says the outputs were not fitted and keeps the scaled model."""
+    from ident.update.identification import identify
+
+    result = identify(data_dir / "recording" / "paper_beam_test.mcap",
+                      data_dir / "beam" / "paper_beam.toml", fmin=10, fmax=3900,
+                      method="least-squares", shapes="complex")
+    assert result.residue_fit is None
+    assert any(n.startswith("outputs and actuators not fitted to the residues: measured mode")
+               for n in result.notes), result.notes
+    assert result.scaling is not None and result.model is result.scaling.model
