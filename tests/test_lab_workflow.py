@@ -73,8 +73,7 @@ def _check_modes(model_path: Path, truth) -> None:
 
 
 def _warned_cases(stderr: str) -> set[str]:
-    """The cases ``piezo design`` warned about: a closed-loop mode outside the trusted band, or
-    a closed loop that the measured out-of-band residual changes by more than 10 %."""
+    """The cases ``piezo design`` warned about: a closed-loop mode outside the trusted band."""
     prefix = "piezo: warning: case "
     return {line[len(prefix):].split(": ")[0]
             for line in stderr.splitlines() if line.startswith(prefix)}

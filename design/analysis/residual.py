@@ -5,8 +5,8 @@ below them they add to a rate output (a piezo sensor, ``y = K_s q'``) the upper 
 ``H(w) ~ j w D1`` per actuator, and a collocated loop feels it: its zeros, and with them how far
 a strong gain can move each mode, depend on it. On the lab example (``data/lab_example``) the
 default design file's voltage-limited gains (about 20 V/V) give modes 3-5 a closed-loop zeta of
-0.019/0.16/0.28 on the five identified modes, 0.013/0.050/0.035 on the truth, and
-0.013/0.050/0.034 on the five modes with the measured residual.
+0.019/0.16/0.28 on the five identified modes alone, 0.013/0.050/0.035 on the truth, and
+0.013/0.052/0.035 on the five modes with the measured residual.
 
 ``piezo identify`` measures ``D1`` (``"out-of-band residual"`` in the model's provenance:
 :func:`ident.update.identification.identify`); :func:`with_residual` adds it to a state space

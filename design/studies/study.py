@@ -202,8 +202,7 @@ def design_study(
     damping = lqg_damping_table(Ae, Be, Ce, {name: res.G for name, res in results.items()})
     damping = damping.iloc[:n_modes]  # the pseudo-modes, above every mode, are not reported
     recovery_labels = model.recovery_labels or ()  # a tuple once the model is constructed
-    Z = pad(model.recovery_outputs(quantity="velocity")[[recovery_labels.index(point)]],
-            rows=False)
+    Z = pad(model.recovery_outputs(quantity="velocity")[[recovery_labels.index(point)]])
     if dt is None:
         dt = min(_step(Ae - Be @ res.G @ Ce) for res in results.values())
         dt = min(dt, _step(Ae))
@@ -267,9 +266,9 @@ def design_study(
 
 
 def _padding(k: int):
-    """Zero-pad a state vector, or (rows=False) the columns of an output matrix, by ``k``
-    pseudo-states (they start at rest and no recovery row reads them)."""
-    def pad(x: np.ndarray, *, rows: bool = True) -> np.ndarray:
+    """Zero-pad a state vector, or the columns of an output matrix, by ``k`` pseudo-states
+    (they start at rest and no recovery row reads them)."""
+    def pad(x: np.ndarray) -> np.ndarray:
         if k == 0:
             return x
         if x.ndim == 1:

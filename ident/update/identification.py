@@ -357,8 +357,8 @@ def identify(
         dofs = [setup.channel(c).dof for c in responses]
         use = [c for c, d in zip(responses, dofs, strict=True)
                if d in known and (response_dofs is None or d in response_dofs)]
+        everything = set(recovery_labels) | set(sensor_labels)
         if len(use) < n_least:
-            everything = set(recovery_labels) | set(sensor_labels)
             raise InputError(
                 f"{rec_path.name}: its response DOFs match only {len(use)} measured DOFs of the "
                 f"beam description {beam_path.name} (not in it: "
@@ -368,9 +368,8 @@ def identify(
                 f"{n_least}{' (the rotations of its key nodes)' if auto else ''}"
             )
         # every response the model knows gives residues for the fit of its outputs (step 6)
-        everything = set(recovery_labels) | set(sensor_labels)
         extra = [c for c, d in zip(responses, dofs, strict=True)
-                 if d in everything and c not in use]
+                 if d in everything and c not in use] if scale == "residues" else []
         frf_all = frf_from_recording(rec, group=group, runs=runs, responses=use + extra,
                                      nperseg=nperseg, window=window, overlap=overlap,
                                      exponential_end=exponential_end)
@@ -580,7 +579,8 @@ def _residues_at(frf: FRFData, raw: ModalResult, parts: Sequence[ModalResult],
                 phi_extra[:, r] = R_r @ L.conj() / np.vdot(L, L).real
         phi = np.vstack([phi, phi_extra])
         dofs = dofs + tuple(other.output_dofs or ())
-    units = tuple(frf.select_outputs([*used, *extra]).output_units or ())
+    unit_of = dict(zip(frf.outputs or (), frf.output_units or (), strict=True))
+    units = tuple(unit_of[o] for o in [*used, *extra])
     if frf.input_units is None:  # FRFData fills in "" units
         raise TypeError("the FRFs carry no units: not an FRFData as constructed")
     full = ModalResult(lam=raw.lam, phi=phi, dof_labels=dofs, L=raw.L,
