@@ -333,4 +333,11 @@ def plot_tradeoff(
     ax.set_ylabel("zeta [-]")
     ax.grid(True, which="both", alpha=0.25)
     minor_ticks_in_view(ax)
+    # the voltage spans five or more decades: a minor tick (and grid line) at 2..9 of each adds
+    # 48 lines a panel that tell nothing the decades do not, and were two fifths of the
+    # trade-off figure's drawing (issue 15); the damping axis keeps its minor ticks (one or two
+    # decades, labelled where there is a single one)
+    from matplotlib.ticker import NullLocator
+
+    ax.xaxis.set_minor_locator(NullLocator())
     return lines
