@@ -6,13 +6,18 @@
 
 - ``one thread``: ``OPENBLAS_NUM_THREADS=1`` (the reference of the ratios);
 - ``piezo``: no BLAS variable set, what a user gets (the CLI's one BLAS thread,
-  ``ident.foundation.threads``, and its figures drawn in a worker process beside the
-  numerics, ``ident.foundation.figures.FigureDrawer``);
+  ``ident.foundation.threads``, and its figures drawn in two worker processes beside the
+  numerics, forked from a server started before the command imports its numerics,
+  ``ident.foundation.figures.FigureDrawer(preload=...)``);
 - ``BLAS default``: ``PIEZO_BLAS_THREADS=0``, the BLAS library's own thread count (one per
   core), what piezo ran with before it limited the threads;
 - ``figures here``: one BLAS thread and ``PIEZO_FIGURE_PROCESSES=0``, the figures drawn in the
   process itself after the numerics (what piezo did before it overlapped them);
-- ``2 figure processes``: one BLAS thread, two worker processes for the figures.
+- ``1 figure process``: one BLAS thread, one worker for the figures;
+- ``no bytecode cache``: as ``piezo``, but Python compiles every module of the project (31,000
+  lines) again, as it does where ``PYTHONDONTWRITEBYTECODE`` is set (this workplace sets it;
+  Python's default, and pip's installs, cache the bytecode: every other setting runs with it
+  cached, in a temporary ``PYTHONPYCACHEPREFIX``, after one untimed run).
 
 Each condition runs idle and then beside two busy processes (``python -c "while 1: pass"``,
 started here and stopped at its end). Printed: median and minimum wall time and the ratio of
@@ -50,17 +55,31 @@ BEAM = REPO / "data" / "beam" / "paper_beam.toml"
 IDLE_TARGET = 2.0  # s
 LOAD_TARGET = 1.2  # x one thread
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "OMP_NUM_THREADS",
-             "PIEZO_BLAS_THREADS", "PIEZO_FIGURE_PROCESSES")
+             "PIEZO_BLAS_THREADS", "PIEZO_FIGURE_PROCESSES", "PYTHONDONTWRITEBYTECODE",
+             "PYTHONPYCACHEPREFIX")
 SETTINGS = {"one thread": {"OPENBLAS_NUM_THREADS": "1"}, "piezo": {},
             "BLAS default": {"PIEZO_BLAS_THREADS": "0"},
             "figures here": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "0"},
-            "2 figure processes": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "2"}}
+            "1 figure process": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "1"},
+            "no bytecode cache": {"PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": ""}}
+# the bytecode cache of the runs (a temporary folder: the checkout is left as it is); "" in a
+# setting: a fresh empty folder, no cache
+_PYCACHE: dict[str, str] = {}
 
 
 def base_env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS}
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     env.setdefault("MPLBACKEND", "Agg")
+    env.update(_PYCACHE)
+    return env
+
+
+def setting_env(extra: dict[str, str], tmp: Path) -> dict[str, str]:
+    env = {**base_env(), **extra}
+    if env.get("PYTHONPYCACHEPREFIX") == "":
+        empty = Path(tempfile.mkdtemp(dir=tmp, prefix="nopyc"))
+        env["PYTHONPYCACHEPREFIX"] = str(empty)
     return env
 
 
@@ -87,7 +106,7 @@ def wall_times(runs: int, tmp: Path) -> dict[str, list[float]]:
     times: dict[str, list[float]] = {name: [] for name in SETTINGS}
     for i in range(runs):
         for name, extra in SETTINGS.items():
-            env = {**base_env(), **extra}
+            env = setting_env(extra, tmp)
             t = time.perf_counter()
             subprocess.run(run_argv(tmp / f"out{i}"), check=True, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL, env=env, cwd=REPO)
@@ -97,7 +116,8 @@ def wall_times(runs: int, tmp: Path) -> dict[str, list[float]]:
 
 # The stages of one run inside one interpreter: the functions piezo run calls, wrapped to add
 # up their time (nested ones are inside their caller's time), printed as JSON. The figures are
-# drawn as piezo run draws them (run_workflow(figures=True): worker processes unless
+# drawn as piezo run draws them (a FigureDrawer with preload made first thing, its server's
+# imports beside this interpreter's, and given to run_workflow; worker processes unless
 # PIEZO_FIGURE_PROCESSES=0); "figures: waited for" is what the run waits for them after its
 # numerics, "figures drawn here" the same four drawn afterwards in this process (warm), what
 # the overlap hides.
@@ -108,6 +128,9 @@ t0 = time.perf_counter()
 def mark(name, since):
     now = time.perf_counter(); T[name] = T.get(name, 0.0) + now - since; return now
 t = time.perf_counter()
+from ident.foundation.figures import FigureDrawer
+drawer = FigureDrawer(preload=("design.studies.study",))
+t = mark("start the figure server (its module, numpy)", t)
 import numpy, scipy.linalg
 t = mark("import numpy, scipy.linalg", t)
 import pandas
@@ -140,7 +163,6 @@ timed(am, "lscf_diagram", "identify:   of it LSCF stabilization diagrams")
 timed(idn, "update_model", "identify: equation-error update")
 timed(idn, "scale_to_residues", "identify: residue scaling")
 timed(wf, "identify", "identify (total)")
-timed(wf, "FigureDrawer", "figures: start the workers (fork)")
 timed(wf, "design_study", "design (total)")
 timed(st, "weight_for_voltage", "design: cases scaled to the voltage limit")
 timed(st, "initial_response", "design: time histories")
@@ -150,7 +172,9 @@ timed(ff.FigureDrawer, "results", "figures: waited for, after the numerics")
 timed(wf, "write_workflow", "write outputs (tables, reports, files)")
 with blas_threads(cli_blas_threads()):
     s = time.perf_counter()
-    result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0, figures=True)
+    with drawer:
+        result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0,
+                                 figures=drawer)
     written = wf.write_workflow(result, sys.argv[3])
     T["run (total, after imports)"] = time.perf_counter() - s
     T["process (total)"] = time.perf_counter() - t0
@@ -196,6 +220,7 @@ def main() -> None:
     conditions = [("idle", 0)] + ([] if args.no_load else [("two busy processes", 2)])
     with tempfile.TemporaryDirectory() as tmp:
         # the file cache and the bytecode
+        _PYCACHE["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
         subprocess.run(run_argv(Path(tmp) / "warm"), check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, env=base_env(), cwd=REPO)
         for label, n_busy in conditions:

@@ -183,15 +183,22 @@ def _check_folder(args: argparse.Namespace, suffixes: Sequence[str] = _FOLDER_FI
 
 
 def _run(args: argparse.Namespace) -> int:
-    from design.studies.workflow import run_workflow, workflow_summary, write_workflow
+    from ident.foundation.figures import FigureDrawer
 
     _check_folder(args, (*_FOLDER_FILES, ".npz"), recording="the input recording RECORDING",
                   beam="the beam description --beam", design="the design file --design")
     options = ident.cli.identification_options(args)
-    # the figures drawn in worker processes beside the numerics (PIEZO_FIGURE_PROCESSES=0: here)
-    result = ident.cli.warn_lines(lambda: run_workflow(args.recording, args.beam,
-                                                       design=args.design, point=args.point,
-                                                       figures=True, **options))
+    # the figure workers before the numerics are imported: their server imports matplotlib
+    # and what the figures carry on the core that this process' own imports leave idle
+    # (PIEZO_FIGURE_PROCESSES=0: drawn here)
+    with FigureDrawer(preload=("design.studies.study",)) as drawer:
+        from design.studies.workflow import run_workflow
+
+        result = ident.cli.warn_lines(lambda: run_workflow(args.recording, args.beam,
+                                                           design=args.design, point=args.point,
+                                                           figures=drawer, **options))
+    from design.studies.workflow import workflow_summary, write_workflow
+
     written = write_workflow(result, args.out)
     print(workflow_summary(result))  # fits 100 columns; the full tables are in the files
     from design.analysis.tables import wrap_lines

@@ -201,7 +201,7 @@ def run_workflow(
     fmin: float | None = None,
     fmax: float | None = None,
     point: str | None = None,
-    figures: bool = False,
+    figures: bool | FigureDrawer = False,
     **identify_options: Any,
 ) -> WorkflowResult:
     """Identify the beam from the recording, then design every case of the design file on it.
@@ -218,9 +218,12 @@ def run_workflow(
         Extraction bands [Hz] (see :func:`ident.update.identification.identify`).
     point : str, optional, keyword-only
         Recovery row of the time histories (see :func:`design.studies.study.design_study`).
-    figures : bool, keyword-only
+    figures : bool or FigureDrawer, keyword-only
         Also draw the study's figures (``WorkflowResult.figures``), each as soon as its data
-        exist, in worker processes beside the numerics (the module notes).
+        exist, in worker processes beside the numerics (the module notes): True forks a
+        :class:`~ident.foundation.figures.FigureDrawer` for the run; a drawer given is used
+        (its workers perhaps started before the caller imported this module, as ``piezo run``
+        does) and left open, the caller's to close.
     **identify_options
         Further keyword arguments of :func:`ident.update.identification.identify` (runs,
         measured DOFs, FRF estimation).
@@ -229,8 +232,13 @@ def run_workflow(
         cases = design
     else:
         cases = load_design_file(design if design is not None else default_design_file())
-    drawer = FigureDrawer() if figures else None
-    with drawer if drawer is not None else contextlib.nullcontext():
+    if isinstance(figures, FigureDrawer):
+        drawer: FigureDrawer | None = figures
+        owned: Any = contextlib.nullcontext()
+    else:
+        drawer = FigureDrawer() if figures else None
+        owned = drawer if drawer is not None else contextlib.nullcontext()
+    with owned:
         ident_result = identify(recording, beam, bands=bands, fmin=fmin, fmax=fmax,
                                 **identify_options)
 

@@ -28,6 +28,8 @@ statespace
     The project's one state-space type (Eqs. 39, 47-52).
 text
     Plain-text tables for the command line, without pandas.
+warm_figures
+    Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
 threads
     BLAS threads: one thread for the small-matrix work, where more threads only wait for a core.
 units

@@ -28,8 +28,11 @@ processes that import matplotlib and draw while the caller computes: ``submit`` 
 makes a figure and its (picklable) arguments as soon as they exist, and ``results`` gives the
 PNG bytes, each the same bytes as :func:`figure_png` of the same figure drawn here. With
 ``processes=0`` (the environment variable ``PIEZO_FIGURE_PROCESSES=0``, one CPU, or no
-``fork``) each figure is drawn when it is submitted, in this process. ``piezo run`` drew its
-four figures this way beside the trade-off sweep (issue 15; ``benchmarks/bench_run.py``).
+``fork``) each figure is drawn when it is submitted, in this process. ``piezo run`` draws its
+four figures this way beside the trade-off sweep, in two workers forked from a server that it
+starts before it imports its numerics (``preload``): the server's imports (matplotlib, pandas,
+scipy, the study's modules) and its warm-up figure run on the core that the command's own
+imports leave idle (issue 15; ``benchmarks/bench_run.py``).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ import queue
 import sys
 import threading
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from ident.foundation.atomic import atomic_write_bytes
@@ -301,10 +304,13 @@ def figure_processes(environ: Any = None, *, default: int = 1) -> int:
 
     ``PIEZO_FIGURE_PROCESSES`` (:data:`FIGURE_PROCESSES_ENV`) if set; else ``default``, or 0
     where processes cannot be forked (not POSIX) or the machine has one CPU (the workers would
-    only take turns with the caller). One worker by default: on the 2-core machines of issue 15,
-    shared with other work, ``piezo run`` took 4.3-4.6 s with one, 4.9-5.1 s with two and
-    5.2-5.8 s with none (the second worker's matplotlib import and warm-up cost more CPU than
-    its drawing saves when no core is idle; ``benchmarks/bench_run.py``).
+    only take turns with the caller). :class:`FigureDrawer` asks for one worker forked from the
+    caller (on the 2-core machines of issue 15, shared with other work, ``piezo run`` took
+    4.3-4.6 s with one, 4.9-5.1 s with two and 5.2-5.8 s with none: each such worker imports
+    matplotlib and warms up on its own, which costs more CPU than a second one's drawing saves
+    when no core is idle), and two with ``preload`` (forked warm from one server, a second
+    worker costs nothing to start: 2.35-2.50 s with two against 2.77 s with one;
+    ``benchmarks/bench_run.py``).
 
     Raises
     ------
@@ -332,21 +338,40 @@ def _can_fork() -> bool:
     return sys.platform != "win32" and "fork" in multiprocessing.get_all_start_methods()
 
 
+def _can_forkserver() -> bool:
+    import multiprocessing
+
+    return _can_fork() and "forkserver" in multiprocessing.get_all_start_methods()
+
+
 class FigureDrawer:
     """Figures drawn to PNG in worker processes while the caller goes on computing.
 
     Parameters
     ----------
     processes : int, optional, keyword-only
-        Worker processes (default :func:`figure_processes`); 0 draws each figure in this
-        process when it is submitted.
+        Worker processes (default :func:`figure_processes`: one, two with ``preload``); 0
+        draws each figure in this process when it is submitted.
     dpi : int, keyword-only
         Of :func:`figure_png`.
+    preload : sequence of str, optional, keyword-only
+        Start the workers from a fresh interpreter that imports matplotlib, draws a small
+        figure once (:mod:`ident.foundation.warm_figures`) and imports these modules (those
+        whose functions and data the tasks will carry), beside the caller; the workers are
+        forked from it once it is ready, each warm. For a caller that has not imported its
+        numerics yet (``piezo run`` makes its drawer first thing): the interpreter's imports
+        then run on the core the caller's imports leave idle. Default: fork the workers from
+        the caller now. As with every :mod:`multiprocessing` start method but ``fork``, each
+        worker imports the caller's main script (unless run as ``python -m``): its work must be
+        under ``if __name__ == "__main__":``.
 
     Notes
     -----
-    The workers are forked when the drawer is made (they share what the caller imported and
-    import matplotlib themselves, while the caller computes). A task is a function that makes
+    Without ``preload`` the workers are forked when the drawer is made (they share what the
+    caller imported and import matplotlib themselves, while the caller computes). With it they
+    are children of a :mod:`multiprocessing` fork server (``forkserver``, whose preload is the
+    modules above), started in a thread of the drawer so that making it does not wait; tasks
+    submitted before a worker exists wait for it. A task is a function that makes
     a :class:`matplotlib.figure.Figure` from its arguments; function and arguments are pickled
     to the worker (a module-level function, and data that pickle cheaply: pass what the figure
     reads, not more). A task goes to the worker with the fewest unfinished tasks. An exception
@@ -371,11 +396,24 @@ class FigureDrawer:
     True
     """
 
-    def __init__(self, *, processes: int | None = None, dpi: int = 150) -> None:
-        self.processes = figure_processes() if processes is None else int(processes)
+    def __init__(self, *, processes: int | None = None, dpi: int = 150,
+                 preload: Sequence[str] | None = None) -> None:
+        if isinstance(preload, str):
+            raise InputError(f"preload must be a sequence of module names, got the string "
+                             f"{preload!r} (write ({preload!r},))")
+        self.dpi = dpi
+        self.preload = None if preload is None else tuple(preload)
+        if self.preload is not None and not _can_forkserver():
+            self.preload = None  # fork them from here instead
+        self.processes = (figure_processes(default=1 if self.preload is None else 2)
+                          if processes is None else int(processes))
         if self.processes < 0:
             raise InputError(f"processes must be >= 0, got {processes!r}")
-        self.dpi = dpi
+        # set when every worker's start has been tried (at once without preload; by the
+        # starter thread with it)
+        self._started = threading.Event()
+        self._starter: threading.Thread | None = None
+        self._closing = False
         self._order: list[str] = []
         self._done: dict[str, bytes] = {}
         # name -> (worker index, make, args) of every task sent and not yet answered
@@ -385,6 +423,10 @@ class FigureDrawer:
         # (a worker takes its next task when it has drawn the last)
         self._queues: list[Any] = []
         self._feeders: list[Any] = []
+        import multiprocessing
+
+        if multiprocessing.current_process().daemon:  # a pool's worker: no children of its own
+            self.processes = 0
         if self.processes:
             try:
                 self._start()
@@ -395,26 +437,67 @@ class FigureDrawer:
     def _start(self) -> None:
         import multiprocessing
 
-        ctx = multiprocessing.get_context("fork")
-        for _ in range(self.processes):
-            here, there = ctx.Pipe(duplex=True)
-            # the worker closes every connection end of this process it inherits (so that it
-            # sees the end of its pipe when this process is gone)
-            inherited = [conn for _, conn in self._workers] + [here]
-            proc = ctx.Process(target=_serve, args=(there, inherited, self.dpi), daemon=True,
-                               name="piezo-figures")
-            proc.start()
-            there.close()
-            self._workers.append((proc, here))
-        for proc, conn in self._workers:
+        ctx: Any
+        if self.preload is None:
+            ctx = multiprocessing.get_context("fork")
+            for _ in range(self.processes):
+                here, there = ctx.Pipe(duplex=True)
+                # the worker closes every connection end of this process it inherits (so that
+                # it sees the end of its pipe when this process is gone)
+                inherited = [conn for _, conn in self._workers] + [here]
+                proc = ctx.Process(target=_serve, args=(there, inherited, self.dpi, True),
+                                   daemon=True, name="piezo-figures")
+                proc.start()
+                there.close()
+                self._workers.append((proc, here))
+            self._started.set()
+        else:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["ident.foundation.warm_figures", *self.preload])
+            ends = []
+            for _ in range(self.processes):
+                here, there = ctx.Pipe(duplex=True)
+                # forked from the server, a worker inherits nothing of this process but its
+                # own end, and was warmed up there
+                proc = ctx.Process(target=_serve, args=(there, [], self.dpi, False),
+                                   daemon=True, name="piezo-figures")
+                self._workers.append((proc, here))
+                ends.append(there)
+            self._starter = threading.Thread(target=self._start_served, args=(ends,),
+                                             daemon=True, name="piezo-figures-starter")
+            self._starter.start()
+        for k, (_, conn) in enumerate(self._workers):
             tasks: queue.SimpleQueue = queue.SimpleQueue()
             # a task that cannot be sent ends its worker: its figures are then drawn here
-            feeder = threading.Thread(target=_feed, args=(tasks, conn, True, _send_task,
-                                                          proc.terminate),
+            feeder = threading.Thread(target=self._feed_worker, args=(k, tasks, conn),
                                       daemon=True, name="piezo-figures-feeder")
             feeder.start()
             self._queues.append(tasks)
             self._feeders.append(feeder)
+
+    def _start_served(self, ends: list[Any]) -> None:
+        """The starter thread (with ``preload``): start each worker in turn (each start waits
+        for the fork server to have imported its preload) and close this process' copy of the
+        worker's end; a worker that cannot be started sees its pipe closed, and its figures
+        are drawn here (:meth:`_lost`)."""
+        try:
+            for (proc, _), there in zip(self._workers, ends, strict=True):
+                try:
+                    if not self._closing:
+                        proc.start()
+                except Exception:  # its figures are drawn here (the pipe's end closes)
+                    pass
+                finally:
+                    there.close()
+        finally:
+            self._started.set()
+
+    def _feed_worker(self, k: int, tasks: queue.SimpleQueue, conn: Any) -> None:
+        """Worker ``k``'s feeder thread: once the worker is started, send it its tasks."""
+        self._started.wait()
+        proc = self._workers[k][0]
+        _feed(tasks, conn, True, _send_task,
+              lambda: proc.terminate() if proc is not None and proc.pid is not None else None)
 
     @property
     def submitted(self) -> tuple[str, ...]:
@@ -486,10 +569,11 @@ class FigureDrawer:
         """Worker ``worker`` died: stop it, and draw its unanswered figures here."""
         proc, conn = self._workers[worker]
         if proc is not None:
-            proc.join(timeout=1.0)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
+            if proc.pid is not None:  # started (a worker that could not be, was not)
+                proc.join(timeout=1.0)
+                if proc.is_alive():
+                    proc.terminate()
+                    proc.join()
             self._queues[worker].put(None)
             self._feeders[worker].join()
             conn.close()
@@ -500,19 +584,28 @@ class FigureDrawer:
                 self._done[name] = figure_png(make(*args), dpi=self.dpi)
 
     def close(self, *, terminate: bool = False) -> None:
-        """Stop the workers: let them finish (or with ``terminate`` kill them) and wait."""
+        """Stop the workers: let them finish (or with ``terminate`` kill them) and wait.
+
+        With ``terminate`` a worker whose start is still waiting for the fork server is not
+        waited for: it is started to no task, sees its pipe closed and ends."""
+        self._closing = True
+        if self._starter is not None and not terminate:
+            self._starter.join()
         for k, (proc, conn) in enumerate(self._workers):
             if proc is None:
                 continue
-            if terminate:
+            started = proc.pid is not None
+            if terminate and started:
                 proc.terminate()
             if k < len(self._feeders):  # the feeder sends it (asks the worker to end), and ends
                 self._queues[k].put(None)
-                self._feeders[k].join(timeout=None if terminate else 5.0)
-            proc.join(timeout=None if terminate else 5.0)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
+                if started or not terminate:
+                    self._feeders[k].join(timeout=None if terminate else 5.0)
+            if started:
+                proc.join(timeout=None if terminate else 5.0)
+                if proc.is_alive():
+                    proc.terminate()
+                    proc.join()
             conn.close()
             self._workers[k] = (None, conn)
 
@@ -611,7 +704,7 @@ def _receive_task(conn: Any, message: Any) -> Any:
     return pickle.loads(head, buffers=[shared[a: a + n] for a, n in spans])
 
 
-def _serve(conn: Any, inherited: list[Any], dpi: int) -> None:
+def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> None:
     """A worker of :class:`FigureDrawer`: draw each task received, answer with the PNG bytes
     or the exception; end when the pipe closes or on ``None``.
 
@@ -625,7 +718,8 @@ def _serve(conn: Any, inherited: list[Any], dpi: int) -> None:
         sender = threading.Thread(target=_feed, args=(answers, conn, False), daemon=True,
                                   name="piezo-figures-answers")
         sender.start()
-        _warm_up(dpi)  # while the caller computes
+        if warm_up:  # (a worker of the fork server was warmed up there)
+            _warm_up(dpi)  # while the caller computes
 
         while True:
             try:

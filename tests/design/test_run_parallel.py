@@ -4,6 +4,7 @@ process itself, errors raised again as themselves, no worker outliving its drawe
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -54,14 +55,18 @@ def _draw_in(drawer, study):
     return drawer.results()
 
 
-@pytest.mark.parametrize("processes", [0, 1, 2])
-def test_drawn_in_workers_or_here_the_same_bytes(study, serial_pngs, processes):
+@pytest.mark.parametrize(("processes", "preload"), [
+    (0, None), (1, None), (2, None), (2, ("design.studies.study",))])
+def test_drawn_in_workers_or_here_the_same_bytes(study, serial_pngs, processes, preload):
     """Each figure, drawn from the study as a worker receives it (the time histories cut to
     what the figure draws, large arrays through shared memory), is the same PNG file as
     study_figures + figure_png of the whole study in this process."""
     assert study.responses["energy"].t.size == 50_001
-    with FigureDrawer(processes=processes) as drawer:
+    with FigureDrawer(processes=processes, preload=preload) as drawer:
         pngs = _draw_in(drawer, study)
+        if preload is not None:  # forked from the fork server, which warmed up and preloaded
+            assert drawer.preload == preload
+            assert all(proc.pid is not None for proc, _ in drawer._workers)
     assert list(pngs) == list(serial_pngs)
     for name, png in pngs.items():
         assert png == serial_pngs[name], name
@@ -98,6 +103,37 @@ def test_a_killed_worker_leaves_its_figures_to_this_process(study, serial_pngs):
         proc.join()
         pngs = _draw_in(drawer, study)
     assert pngs == serial_pngs
+
+
+def test_a_killed_worker_of_the_fork_server_leaves_its_figures_here(study, serial_pngs):
+    with FigureDrawer(processes=1, preload=()) as drawer:
+        drawer._started.wait(timeout=60)
+        proc = drawer._workers[0][0]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join()
+        pngs = _draw_in(drawer, study)
+    assert pngs == serial_pngs
+
+
+def test_an_exception_before_the_fork_server_is_ready_ends_the_drawer_at_once():
+    """Ctrl-C or an error right after the drawer is made: close(terminate=True) does not wait
+    for the fork server's imports; a worker started afterwards finds its pipe closed and
+    ends."""
+    import time
+
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="early"):
+        with FigureDrawer(processes=2, preload=("design.studies.study",)) as drawer:
+            drawer.submit("empty", axes, None)
+            raise RuntimeError("early")
+    assert time.monotonic() - t0 < 5.0
+    assert drawer._workers == [(None, conn) for _, conn in drawer._workers]
+
+
+def test_preload_is_a_sequence_of_names():
+    with pytest.raises(InputError, match=re.escape(
+            "preload must be a sequence of module names, got the string 'design.studies.study'")):
+        FigureDrawer(processes=1, preload="design.studies.study")
 
 
 def test_figure_processes_from_the_environment():
@@ -176,20 +212,34 @@ def test_ctrl_c_during_piezo_run_leaves_no_process(tmp_path):
          "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, env=env, start_new_session=True)
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:  # until the workers exist (children of the command)
-        children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
-        if children.exists() and len(children.read_text().split()) >= 2:
+    while time.monotonic() < deadline:  # until both figure workers exist (forked by the fork
+        # server, a child of the command: the command, its server, the resource tracker, two
+        # workers)
+        group = _session(proc.pid)
+        if len(group) >= 5:
             break
         time.sleep(0.05)
     else:
-        pytest.fail("piezo run started no figure workers")
-    workers = [int(p) for p in children.read_text().split()]
+        pytest.fail(f"piezo run started no figure workers: {sorted(group)}")
     os.killpg(proc.pid, signal.SIGINT)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines()[-1] == "piezo: interrupted"
-    time.sleep(0.2)
-    for pid in workers:  # gone, not orphaned (a zombie would be reaped by init)
-        status = Path(f"/proc/{pid}/status")
-        assert not status.exists() or "State:\tZ" in status.read_text(), pid
+    deadline = time.monotonic() + 5
+    while _session(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _session(proc.pid)  # every process of the command gone, none orphaned
     assert not (tmp_path / "out").exists()
+
+
+def _session(sid: int) -> set[int]:
+    """The live (not zombie) processes of session ``sid``."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # state, ppid, pgrp, session
+            found.add(int(stat.parent.name))
+    return found
