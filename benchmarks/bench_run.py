@@ -57,13 +57,18 @@ LOAD_TARGET = 1.2  # x one thread
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "OMP_NUM_THREADS",
              "PIEZO_BLAS_THREADS", "PIEZO_FIGURE_PROCESSES", "PYTHONDONTWRITEBYTECODE",
              "PYTHONPYCACHEPREFIX")
-SETTINGS = {"one thread": {"OPENBLAS_NUM_THREADS": "1"}, "piezo": {},
-            "BLAS default": {"PIEZO_BLAS_THREADS": "0"},
-            "figures here": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "0"},
-            "1 figure process": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "1"},
-            "no bytecode cache": {"PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": ""}}
-# the bytecode cache of the runs (a temporary folder: the checkout is left as it is); "" in a
-# setting: a fresh empty folder, no cache
+SETTINGS: dict[str, dict[str, str | None]] = {
+    "one thread": {"OPENBLAS_NUM_THREADS": "1"}, "piezo": {},
+    "BLAS default": {"PIEZO_BLAS_THREADS": "0"},
+    "figures here": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "0"},
+    "1 figure process": {"OPENBLAS_NUM_THREADS": "1", "PIEZO_FIGURE_PROCESSES": "1"},
+    "no bytecode cache": {"PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": None}}
+# the yardstick of the machine's speed at the time, timed between the runs: the issue's
+# baseline of start-up (piezo run on an idle machine of the issue's speed: 2 s, about 6 x it)
+IMPORTS = [sys.executable, "-c", "import numpy, scipy.linalg"]
+# the bytecode cache of the runs (a temporary folder: the checkout is left as it is); None in a
+# setting: the variable unset (the installed packages' own caches read, the project's sources,
+# which nothing compiled, compiled at every run)
 _PYCACHE: dict[str, str] = {}
 
 
@@ -75,11 +80,13 @@ def base_env() -> dict[str, str]:
     return env
 
 
-def setting_env(extra: dict[str, str], tmp: Path) -> dict[str, str]:
-    env = {**base_env(), **extra}
-    if env.get("PYTHONPYCACHEPREFIX") == "":
-        empty = Path(tempfile.mkdtemp(dir=tmp, prefix="nopyc"))
-        env["PYTHONPYCACHEPREFIX"] = str(empty)
+def setting_env(extra: dict[str, str | None]) -> dict[str, str]:
+    env = base_env()
+    for key, value in extra.items():
+        if value is None:
+            env.pop(key, None)
+        else:
+            env[key] = value
     return env
 
 
@@ -106,11 +113,14 @@ def wall_times(runs: int, tmp: Path) -> dict[str, list[float]]:
     times: dict[str, list[float]] = {name: [] for name in SETTINGS}
     for i in range(runs):
         for name, extra in SETTINGS.items():
-            env = setting_env(extra, tmp)
+            env = setting_env(extra)
             t = time.perf_counter()
             subprocess.run(run_argv(tmp / f"out{i}"), check=True, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL, env=env, cwd=REPO)
             times[name].append(time.perf_counter() - t)
+        t = time.perf_counter()
+        subprocess.run(IMPORTS, check=True, env=base_env(), cwd=REPO)
+        times.setdefault("import numpy, scipy.linalg", []).append(time.perf_counter() - t)
     return times
 
 
@@ -205,8 +215,10 @@ def stage_times(runs: int, tmp: Path) -> pd.DataFrame:
 
 def summary(times: dict[str, list[float]]) -> pd.DataFrame:
     ref = statistics.median(times["one thread"])
+    imports = statistics.median(times["import numpy, scipy.linalg"])
     return pd.DataFrame([{"BLAS": name, "median [s]": statistics.median(t), "min [s]": min(t),
-                          "median / one thread": statistics.median(t) / ref}
+                          "median / one thread": statistics.median(t) / ref,
+                          "median / imports": statistics.median(t) / imports}
                          for name, t in times.items()])
 
 
