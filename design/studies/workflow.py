@@ -2,16 +2,16 @@
 
 :func:`run_workflow` joins :func:`ident.update.identification.identify` (steps 1-3) and
 :func:`design.studies.study.design_study` (steps 4-5) and adds the paper's Table 6 beside the
-regenerated
-one (no control and the Q(a) gain on the identified model). :func:`write_workflow` renders every
-output in memory and only then writes the folder.
+regenerated one (no control and the Q(a) gain on the identified model). :func:`write_workflow`
+renders every output in memory and only then writes the folder.
 
-With ``figures=True`` :func:`run_workflow` also draws the study's figures, each as soon as its
-data exist and in worker processes beside the numerics (:class:`ident.foundation.figures.
-FigureDrawer`): the time histories' and the damping figures while the trade-off sweep runs, the
-trade-off's while the tables are made. ``piezo run`` draws them so; the PNG bytes are those
-:func:`write_workflow` draws otherwise (``PIEZO_FIGURE_PROCESSES=0`` draws them in the process
-itself, in the same order).
+With ``figures=True`` (or a drawer) :func:`run_workflow` also draws the study's figures, each as
+soon as its data exist and in worker processes beside the numerics
+(:class:`ident.foundation.figures.FigureDrawer`): the time histories' and the damping figures
+while the trade-off sweep runs, the trade-off's while the tables are made. ``piezo run`` draws
+them so, in workers it started before importing this module (``FigureDrawer(preload=...)``);
+the PNG bytes are those :func:`write_workflow` draws otherwise (``PIEZO_FIGURE_PROCESSES=0``
+draws them in the process itself, in the same order).
 """
 
 from __future__ import annotations
