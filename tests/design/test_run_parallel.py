@@ -115,19 +115,36 @@ def test_a_killed_worker_of_the_fork_server_leaves_its_figures_here(study, seria
     assert pngs == serial_pngs
 
 
-def test_an_exception_before_the_fork_server_is_ready_ends_the_drawer_at_once():
-    """Ctrl-C or an error right after the drawer is made: close(terminate=True) does not wait
-    for the fork server's imports; a worker started afterwards finds its pipe closed and
-    ends."""
-    import time
-
-    t0 = time.monotonic()
-    with pytest.raises(RuntimeError, match="early"):
+_EARLY_EXCEPTION = r"""
+import json, sys, time
+from ident.foundation.figures import FigureDrawer, axes
+if __name__ == "__main__":
+    try:
         with FigureDrawer(processes=2, preload=("design.studies.study",)) as drawer:
             drawer.submit("empty", axes, None)
             raise RuntimeError("early")
-    assert time.monotonic() - t0 < 5.0
-    assert drawer._workers == [(None, conn) for _, conn in drawer._workers]
+    except RuntimeError:
+        pass
+    starting = drawer._starter.is_alive()  # the server still importing: not waited for
+    closed = all(proc is None for proc, _ in drawer._workers)
+    drawer._starter.join()
+    print(json.dumps({"starting": starting, "closed": closed}))
+"""
+
+
+def test_an_exception_before_the_fork_server_is_ready_ends_the_drawer_at_once():
+    """Ctrl-C or an error right after the drawer is made: close(terminate=True) does not wait
+    for the fork server's imports; a worker started afterwards finds its pipe closed and
+    ends. In a fresh interpreter, whose fork server has yet to import matplotlib and the
+    study's modules (a second or so), the block is left while the starter still waits."""
+    import json
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run([sys.executable, "-c", _EARLY_EXCEPTION], capture_output=True,
+                          text=True, env=env, check=True, timeout=120)
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == {"starting": True,
+                                                                "closed": True}
 
 
 def test_preload_is_a_sequence_of_names():
