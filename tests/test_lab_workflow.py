@@ -251,23 +251,12 @@ def test_truths_modes_predict_every_case_within_10_percent(
 @pytest.mark.slow
 def test_coarse_description_is_refined_automatically(truth_modes, recordings, truth,
                                                      tmp_path, capsys):
-    """The lead's case: max_element_length = 0.02 gives 17 rotations, more than the 6
-    accelerometers; reduction auto condenses the mesh onto its 5 key nodes' rotations (Guyan,
-    which the check accepts), says so, and identifies the truth's modes."""
-    fine = tmp_path / "fine_beam.toml"
-    fine.write_text(BEAM.read_text().replace(
-        "[model]", "[mesh]\nmax_element_length = 0.02\n\n[model]"))
-    model = tmp_path / "model.npz"
-    assert main(["identify", str(recordings["burst"]), "--beam", str(fine), *BAND,
-                 "-o", str(model)]) == 0
-    printed = capsys.readouterr().out
-    assert "note: reduction auto: Guyan onto the 17 rotations of the description's mesh: 17 " \
-           "coordinates, more than the 6 measured DOFs: Guyan onto the rotations of its 5 key " \
-           "nodes used instead" in printed, printed
-    record = StructuralModel.load(model).provenance
-    assert record["a priori"]["retained"] == "key rotations"
-    assert record["a priori"]["reduction"] == "guyan"
-    assert record["a priori"]["n_coordinates"] == 5
+    """The lead's case on the truth's modes (the reduction alone, not the extraction):
+    max_element_length = 0.02 gives 17 rotations, more than the 6 accelerometers; reduction auto
+    condenses the mesh onto its 5 key nodes' rotations (Guyan, which the check accepts), says
+    so, and identifies the truth's modes."""
+    model = _identify_fine(recordings, tmp_path)
+    _check_refined_to_key_rotations(capsys.readouterr().out, model)
     _check_modes(model, truth)
 
 
@@ -275,9 +264,7 @@ def test_coarse_description_is_refined_automatically(truth_modes, recordings, tr
 def test_coarse_description_refines_or_refuses_in_one_line(recordings, tmp_path, capsys):
     """With the extraction as it is: an automatic refinement (said) or a one-line refusal,
     never a silent model."""
-    fine = tmp_path / "fine_beam.toml"
-    fine.write_text(BEAM.read_text().replace(
-        "[model]", "[mesh]\nmax_element_length = 0.02\n\n[model]"))
+    fine = _fine_beam(tmp_path)
     model = tmp_path / "model.npz"
     code = main(["identify", str(recordings["burst"]), "--beam", str(fine), *BAND,
                  "--sensors", "both", "-o", str(model)])
@@ -310,17 +297,39 @@ def test_coarse_description_refined_on_the_measured_modes(recordings, truth, tmp
     """The lead's case with the extraction itself: 17 rotations, 6 accelerometers; condensed
     onto the 5 key rotations, said, the modes within the acceptance, and the design's closed
     loop within 10 % of the truth's where it stays in the band."""
-    fine = tmp_path / "fine_beam.toml"
-    fine.write_text(BEAM.read_text().replace(
-        "[model]", "[mesh]\nmax_element_length = 0.02\n\n[model]"))
-    model = tmp_path / "model.npz"
-    assert main(["identify", str(recordings["burst"]), "--beam", str(fine), *BAND,
-                 "-o", str(model)]) == 0
-    assert "Guyan onto the rotations of its 5 key nodes used instead" in capsys.readouterr().out
-    assert StructuralModel.load(model).provenance["a priori"]["retained"] == "key rotations"
+    model = _identify_fine(recordings, tmp_path)
+    _check_refined_to_key_rotations(capsys.readouterr().out, model)
     _check_modes(model, truth)
     out = tmp_path / "design"
     assert main(["design", str(model), "--out", str(out)]) == 0
     warned = _warned_cases(capsys.readouterr().err)
     assert not warned & PAPER_CASES, warned
     _truth_closed_loop_check(out, truth, warned)
+
+
+def _fine_beam(tmp_path):
+    """The lab example's description meshed at 20 mm: 17 rotations, more than the 6
+    accelerometers."""
+    fine = tmp_path / "fine_beam.toml"
+    fine.write_text(BEAM.read_text().replace(
+        "[model]", "[mesh]\nmax_element_length = 0.02\n\n[model]"))
+    return fine
+
+
+def _identify_fine(recordings, tmp_path):
+    """``piezo identify`` of the burst run on :func:`_fine_beam`; the model file."""
+    model = tmp_path / "model.npz"
+    assert main(["identify", str(recordings["burst"]), "--beam", str(_fine_beam(tmp_path)),
+                 *BAND, "-o", str(model)]) == 0
+    return model
+
+
+def _check_refined_to_key_rotations(printed, model):
+    """The note of reduction auto's condensation onto the 5 key rotations, and its record."""
+    assert "note: reduction auto: Guyan onto the 17 rotations of the description's mesh: 17 " \
+           "coordinates, more than the 6 measured DOFs: Guyan onto the rotations of its 5 key " \
+           "nodes used instead" in printed, printed
+    record = StructuralModel.load(model).provenance
+    assert record["a priori"]["retained"] == "key rotations"
+    assert record["a priori"]["reduction"] == "guyan"
+    assert record["a priori"]["n_coordinates"] == 5

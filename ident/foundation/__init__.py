@@ -28,8 +28,6 @@ statespace
     The project's one state-space type (Eqs. 39, 47-52).
 text
     Plain-text tables for the command line, without pandas.
-warm_figures
-    Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
 threads
     BLAS threads: one thread for the small-matrix work, where more threads only wait for a core.
 units
@@ -37,6 +35,8 @@ units
     the.
 validation
     Validation at the public boundary: one helper per kind of check.
+warm_figures
+    Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
 """
 
 from ident.foundation.lazy import lazy_exports

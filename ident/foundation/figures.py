@@ -430,7 +430,7 @@ class FigureDrawer:
         if self.processes:
             try:
                 self._start()
-            except (AssertionError, OSError):  # a daemonic caller (no children), no processes
+            except (AssertionError, OSError):  # no processes to be had: drawn here
                 self.close(terminate=True)
                 self._workers, self._queues, self._feeders = [], [], []
 
