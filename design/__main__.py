@@ -1,7 +1,5 @@
 """``python -m design``: the same as ``piezo``."""
 
-import sys
+from design.cli import console_main
 
-from design.cli import main
-
-sys.exit(main())
+console_main()

@@ -17,12 +17,13 @@ Exit status and what is printed on stderr:
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import ident.cli
 from ident.foundation.errors import InputError, PiezoError
@@ -35,7 +36,7 @@ if TYPE_CHECKING:
     from ident.fe.model import StructuralModel
 
 __all__ = ["EXIT_BROKEN_PIPE", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "build_parser",
-           "main"]
+           "console_main", "main"]
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 70
@@ -847,10 +848,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
+def console_main() -> NoReturn:
+    """The ``piezo`` command and ``python -m design``: :func:`main` on ``sys.argv``, then exit
+    with its status.
+
+    Before the interpreter shuts down, the objects still alive are moved out of the garbage
+    collector's reach (:func:`gc.freeze`): the collections of the shutdown then skip the
+    hundreds of thousands of objects that numpy, scipy and pandas leave, which took 0.12-0.25 s
+    of every ``piezo run`` after its last output (issue 15; 0.05 s with them frozen, the
+    process' end returns their memory at once). The shutdown is otherwise the usual one:
+    atexit handlers run and the streams are flushed. Tests call :func:`main`, which leaves the
+    collector alone.
+    """
+    status = main()
+    gc.freeze()
+    sys.exit(status)
+
+
 def _one_line(exc: BaseException) -> str:
     """The exception's message on one line (an OSError without a message: its class)."""
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
