@@ -25,8 +25,9 @@ the medians to ``one thread`` in the same condition. Targets: ``piezo`` at most 
 within 1.2 x ``one thread`` beside the busy processes.
 
 ``--profile`` also times the stages of the run inside one interpreter (imports, then each
-step of identification, design, the figures' hand-over to the workers and the wait for them
-after the numerics, the output), idle and loaded, medians of ``--runs``; and, same
+step of identification, design (the trade-off sweep runs in a worker meanwhile: its wait is
+timed), the figures' hand-over to the workers and the wait for them after the numerics, the
+output), idle and loaded, medians of ``--runs``; and, same
 interpreter, the four figures drawn again in the process itself: the drawing the workers hide
 (the overlap is that time less the wait).
 
@@ -176,7 +177,7 @@ timed(wf, "identify", "identify (total)")
 timed(wf, "design_study", "design (total)")
 timed(st, "weight_for_voltage", "design: cases scaled to the voltage limit")
 timed(st, "initial_response", "design: time histories")
-timed(st, "tradeoff", "design: trade-off sweep")
+timed(ff._CallFuture, "result", "design: waited for the trade-off sweep (run in a worker)")
 timed(ff.FigureDrawer, "submit", "figures: submit (pickle, send)")
 timed(ff.FigureDrawer, "results", "figures: waited for, after the numerics")
 timed(wf, "write_workflow", "write outputs (tables, reports, files)")

@@ -9,6 +9,7 @@ matrix, and the actuator inputs ``u = -G y``) and their figures. :func:`write_st
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Callable
@@ -48,6 +49,8 @@ from ident.foundation.outputs import write_files
 from ident.foundation.provenance import package_version
 
 if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -122,6 +125,7 @@ def design_study(
     dt: float | None = None,
     use_residual: bool = True,
     on_cases: Callable[[DesignStudy], None] | None = None,
+    executor: Executor | None = None,
 ) -> DesignStudy:
     """Design a gain for every case of ``design`` on ``model`` and analyse the closed loops.
 
@@ -149,6 +153,12 @@ def design_study(
         Called with the study as it stands before the trade-off sweep (the cases, damping,
         time histories and voltages; ``tradeoff`` and ``limits`` None, ``record`` without
         ``"tradeoff"``), e.g. to draw the figures that need only those while the sweep runs.
+    executor : concurrent.futures.Executor, optional, keyword-only
+        Where the trade-off sweep runs: submitted before the cases are designed, it runs
+        beside them (and beside ``on_cases``); e.g. the workers of
+        :attr:`ident.foundation.figures.FigureDrawer.executor`, as ``piezo run`` does, or a
+        :class:`~concurrent.futures.ProcessPoolExecutor`. The sweep is the same either way
+        (given the same BLAS); default: here, after the cases.
 
     Raises
     ------
@@ -173,6 +183,14 @@ def design_study(
     Ae, Be, Ce = (A, B, C) if residual is None else with_residual(A, B, C, residual)
     pad = _padding(Ae.shape[0] - n)
     unscaled = {c.name: c for c in cases}
+    evaluation = None if residual is None else (Ae, Be, Ce)
+    sweep = None
+    if spec is not None:
+        sweep = functools.partial(
+            tradeoff, A, B, C, unscaled[spec.case].Q, unscaled[spec.case].R,
+            unscaled[spec.case].X0, excitation=excitation, duration=design.duration,
+            evaluation=evaluation)
+    swept = None if sweep is None or executor is None else executor.submit(sweep)
     results: dict[str, OutputFeedbackResult] = {}
     limited: dict[str, dict] = {}
     resolved = []
@@ -251,12 +269,9 @@ def design_study(
                         zeta_matched=zeta_matched)
     if on_cases is not None:
         on_cases(study)
-    if spec is None:
+    if spec is None or sweep is None:
         return study
-    base = unscaled[spec.case]
-    trade = tradeoff(A, B, C, base.Q, base.R, base.X0, excitation=excitation,
-                     duration=design.duration,
-                     evaluation=None if residual is None else (Ae, Be, Ce))
+    trade = sweep() if swept is None else swept.result()
     record = {**record, "tradeoff": {
         "case": spec.case, "voltage limit [V rms]": spec.voltage_limit,
         "excitation": spec.excitation if spec.excitation == "X0" else

@@ -7,11 +7,13 @@ renders every output in memory and only then writes the folder.
 
 With ``figures=True`` (or a drawer) :func:`run_workflow` also draws the study's figures, each as
 soon as its data exist and in worker processes beside the numerics
-(:class:`ident.foundation.figures.FigureDrawer`): the time histories' and the damping figures
-while the trade-off sweep runs, the trade-off's while the tables are made. ``piezo run`` draws
-them so, in workers it started before importing this module (``FigureDrawer(preload=...)``);
-the PNG bytes are those :func:`write_workflow` draws otherwise (``PIEZO_FIGURE_PROCESSES=0``
-draws them in the process itself, in the same order).
+(:class:`ident.foundation.figures.FigureDrawer`), and runs the trade-off sweep in one of them
+(``design_study(..., executor=drawer.executor)``) while this process designs the cases: the
+time histories' and the damping figures are drawn while the sweep runs, the trade-off's as
+soon as it is done, while the tables are made. ``piezo run`` does so in workers it started
+before importing this module (``FigureDrawer(preload=...)``); the PNG bytes and the sweep are
+those computed in the process itself (``PIEZO_FIGURE_PROCESSES=0``: the sweep first, then the
+cases and the figures, in this process).
 """
 
 from __future__ import annotations
@@ -250,7 +252,10 @@ def run_workflow(
                                                      or study.tradeoff is not None):
                     drawer.submit(name, STUDY_FIGURES[name], _figure_study(study, name))
 
-        study = design_study(ident_result.model, cases, point=point, on_cases=draw)
+        # the trade-off sweep in a worker beside the cases: its figure, the last to be drawn,
+        # then starts as soon as the cases' are handed over (issue 15)
+        study = design_study(ident_result.model, cases, point=point, on_cases=draw,
+                             executor=None if drawer is None else drawer.executor)
         draw(study)
         record = {
             "producer": "piezo run",

@@ -28,11 +28,14 @@ processes that import matplotlib and draw while the caller computes: ``submit`` 
 makes a figure and its (picklable) arguments as soon as they exist, and ``results`` gives the
 PNG bytes, each the same bytes as :func:`figure_png` of the same figure drawn here. With
 ``processes=0`` (the environment variable ``PIEZO_FIGURE_PROCESSES=0``, one CPU, or no
-``fork``) each figure is drawn when it is submitted, in this process. ``piezo run`` draws its
-four figures this way beside the trade-off sweep, in two workers forked from a server that it
-starts before it imports its numerics (``preload``): the server's imports (matplotlib, pandas,
-scipy, the study's modules) and its warm-up figure run on the core that the command's own
-imports leave idle (issue 15; ``benchmarks/bench_run.py``).
+``fork``) each figure is drawn when it is submitted, in this process. The workers also take
+calls (:meth:`FigureDrawer.call`, or any code that takes a :class:`concurrent.futures.Executor`
+through :attr:`FigureDrawer.executor`): a piece of numerics whose figure would otherwise come
+last runs beside the caller's. ``piezo run`` draws its four figures this way and runs its
+trade-off sweep beside the cases, in two workers forked from a server that it starts before it
+imports its numerics (``preload``): the server's imports (matplotlib, pandas, scipy, the
+study's modules) and its warm-up figure run on the core that the command's own imports leave
+idle (issue 15; ``benchmarks/bench_run.py``).
 """
 
 from __future__ import annotations
@@ -40,11 +43,14 @@ from __future__ import annotations
 import functools
 import io
 import os
+import pickle
 import queue
 import sys
 import threading
 import traceback
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, Future
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from ident.foundation.atomic import atomic_write_bytes
@@ -374,14 +380,18 @@ class FigureDrawer:
     submitted before a worker exists wait for it. A task is a function that makes
     a :class:`matplotlib.figure.Figure` from its arguments; function and arguments are pickled
     to the worker (a module-level function, and data that pickle cheaply: pass what the figure
-    reads, not more). A task goes to the worker with the fewest unfinished tasks. An exception
-    in a worker is raised again by :meth:`results` (the same exception, so that an
-    :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out of
-    memory) leaves its figures to this process, which draws them in :meth:`results`; where no
-    worker can be started (a daemonic process may have none) all are drawn here. Leaving
-    the ``with`` block (or :meth:`close`) stops the workers; on an exception or Ctrl-C they are
-    terminated at once, and a worker whose caller is gone ends when its pipe closes, so none
-    outlives the caller.
+    reads, not more). A call (:meth:`call`) is a function and arguments pickled the same way,
+    its value pickled back. A task goes to the worker with the fewest unfinished tasks and, of
+    those, the fewest unfinished calls (a call is as a rule longer than a figure: while one
+    worker runs the sweep, the other takes the figures). An exception in a worker is raised
+    again by :meth:`results` (a figure's) or by the call's future (the same exception, so that
+    an :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out
+    of memory) leaves its tasks to this process, which draws its figures in :meth:`results`
+    and runs its calls when they are waited for; where no worker can be started (a daemonic
+    process may have none) all are done here. Leaving the ``with`` block (or :meth:`close`)
+    stops the workers and cancels the calls not yet answered; on an exception or Ctrl-C the
+    workers are terminated at once, and a worker whose caller is gone ends when its pipe
+    closes, so none outlives the caller.
 
     Examples
     --------
@@ -416,8 +426,10 @@ class FigureDrawer:
         self._closing = False
         self._order: list[str] = []
         self._done: dict[str, bytes] = {}
-        # name -> (worker index, make, args) of every task sent and not yet answered
-        self._pending: dict[str, tuple[int, Callable[..., Any], tuple]] = {}
+        # every task sent and not yet answered, by key: a figure's name, a call's number
+        self._pending: dict[str | int, _Job] = {}
+        self._calls = 0
+        self._executor: _DrawerExecutor | None = None
         self._workers: list[tuple[Any, Any]] = []  # (process, connection)
         # a thread per worker sends its tasks: the caller never waits for a worker to take one
         # (a worker takes its next task when it has drawn the last)
@@ -518,22 +530,82 @@ class FigureDrawer:
         if name in self._order:
             raise InputError(f"figure {name!r} was submitted twice")
         self._order.append(name)
+        job = _Job(make, args, {}, None)
+        if not self._send(name, job):
+            self._done[name] = job.draw(self.dpi)
+
+    def call(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        """Run ``fn(*args, **kwargs)`` in a worker; its value (pickled back) in the future.
+
+        For the piece of numerics whose figure comes last (``piezo run``'s trade-off sweep): it
+        runs beside the caller's own work. The worker computes with the BLAS threads the
+        caller had when the drawer was made (the server inherits the caller's environment, a
+        forked worker its libraries), so the value is the one computed here.
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Its value, or the exception ``fn`` raised. It is answered while its caller waits
+            for it (``result()``, ``exception()``) or calls the drawer (:meth:`submit`,
+            :meth:`results`): wait for it in the thread that uses the drawer. Without workers
+            (``processes=0``, or all gone) ``fn`` runs here, at once or when its worker is
+            found dead; a call unanswered when the drawer closes is cancelled.
+
+        Raises
+        ------
+        pickle.PicklingError, TypeError, AttributeError
+            With workers: ``fn`` or the arguments do not pickle.
+        """
+        self._calls += 1
+        job = _Job(fn, args, kwargs, _CallFuture(self._settle))
+        if not self._send(self._calls, job):
+            job.run_here()
+        return job.future  # type: ignore[return-value]
+
+    @property
+    def executor(self) -> Executor:
+        """:meth:`call` as a :class:`concurrent.futures.Executor` (``submit(fn, *args,
+        **kwargs)``), for code that takes any executor; its ``shutdown`` leaves the workers to
+        the drawer's owner."""
+        if self._executor is None:
+            self._executor = _DrawerExecutor(self)
+        return self._executor
+
+    def _send(self, key: str | int, job: _Job) -> bool:
+        """Send ``job`` to the worker with the fewest unanswered tasks (of those, the fewest
+        calls: a call is as a rule longer than a figure); False: no worker, run it here."""
         self._collect(timeout=0.0)  # answers in (and workers found dead) before choosing
         live = [k for k, (proc, _) in enumerate(self._workers) if proc is not None]
         if not live:
-            self._done[name] = figure_png(make(*args), dpi=self.dpi)
-            return
-        load = {k: 0 for k in live}
-        for k, _, _ in self._pending.values():
-            load[k] = load.get(k, 0) + 1
-        worker = min(live, key=lambda k: (load.get(k, 0), k))
-        task = _pickle_task((name, make, args))  # here: what does not pickle raises here
-        self._pending[name] = (worker, make, args)
+            return False
+        load = {k: [0, 0] for k in live}
+        for other in self._pending.values():
+            if other.worker in load:
+                load[other.worker][0] += 1
+                load[other.worker][1] += other.future is not None
+        worker = min(live, key=lambda k: (*load[k], k))
+        kind = "figure" if job.future is None else "call"
+        # here: what does not pickle raises here
+        task = _pickle_task((kind, key, job.fn, job.args, job.kwargs))
+        job.worker = worker
+        self._pending[key] = job
         self._queues[worker].put(task)
+        return True
+
+    def _settle(self, future: Future, timeout: float | None) -> None:
+        """Collect answers until ``future`` is answered (or ``timeout`` s have passed)."""
+        import time
+
+        end = None if timeout is None else time.monotonic() + timeout
+        while not future.done() and self._pending:
+            left = None if end is None else end - time.monotonic()
+            if left is not None and left <= 0:
+                return
+            self._collect(timeout=left)
 
     def results(self) -> dict[str, bytes]:
         """The PNG bytes of every figure submitted, by name in the order submitted (waits for
-        the workers; raises the first exception a figure raised)."""
+        the workers, calls too; raises the first exception a figure raised)."""
         while self._pending:
             self._collect(timeout=None)
         return {name: self._done[name] for name in self._order}
@@ -543,30 +615,39 @@ class FigureDrawer:
 
         conns: dict[Any, int] = {
             conn: k for k, (proc, conn) in enumerate(self._workers)
-            if proc is not None and any(w == k for w, _, _ in self._pending.values())}
-        for name, (k, make, args) in list(self._pending.items()):
-            if self._workers[k][0] is None:  # sent to a worker since gone: drawn here
-                del self._pending[name]
-                self._done[name] = figure_png(make(*args), dpi=self.dpi)
+            if proc is not None and any(job.worker == k for job in self._pending.values())}
+        for key, job in list(self._pending.items()):
+            if self._workers[job.worker][0] is None:  # sent to a worker since gone: done here
+                del self._pending[key]
+                self._here(key, job)
         if not conns:
             return
         ready: list[Any] = wait(list(conns), timeout=timeout)
         for conn in ready:
             k = conns[conn]
             try:
-                kind, name, value = conn.recv()
+                kind, key, value = conn.recv()
             except (EOFError, OSError):
                 self._lost(k)
                 continue
-            self._pending.pop(name, None)
-            if kind == "ok":
-                self._done[name] = value
+            job = self._pending.pop(key)
+            if job.future is not None:
+                _answer(job.future, kind, value)
+            elif kind == "ok":
+                self._done[key] = value  # type: ignore[index]
             else:
                 self.close(terminate=True)
                 raise value
 
+    def _here(self, key: str | int, job: _Job) -> None:
+        """A task whose worker is gone, done in this process."""
+        if job.future is None:
+            self._done[key] = job.draw(self.dpi)  # type: ignore[index]
+        else:
+            job.run_here()
+
     def _lost(self, worker: int) -> None:
-        """Worker ``worker`` died: stop it, and draw its unanswered figures here."""
+        """Worker ``worker`` died: stop it, and do its unanswered tasks here."""
         proc, conn = self._workers[worker]
         if proc is not None:
             if proc.pid is not None:  # started (a worker that could not be, was not)
@@ -578,10 +659,10 @@ class FigureDrawer:
             self._feeders[worker].join()
             conn.close()
             self._workers[worker] = (None, conn)
-        for name, (k, make, args) in list(self._pending.items()):
-            if k == worker:
-                del self._pending[name]
-                self._done[name] = figure_png(make(*args), dpi=self.dpi)
+        for key, job in list(self._pending.items()):
+            if job.worker == worker:
+                del self._pending[key]
+                self._here(key, job)
 
     def close(self, *, terminate: bool = False) -> None:
         """Stop the workers: let them finish (or with ``terminate`` kill them) and wait.
@@ -589,6 +670,10 @@ class FigureDrawer:
         With ``terminate`` a worker whose start is still waiting for the fork server is not
         waited for: it is started to no task, sees its pipe closed and ends."""
         self._closing = True
+        for key, job in list(self._pending.items()):  # no answer will be read
+            if job.future is not None:
+                del self._pending[key]
+                job.future.cancel()
         if self._starter is not None and not terminate:
             self._starter.join()
         for k, (proc, conn) in enumerate(self._workers):
@@ -614,6 +699,72 @@ class FigureDrawer:
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         self.close(terminate=exc_type is not None)
+
+
+@dataclass(eq=False)
+class _Job:
+    """A task of :class:`FigureDrawer`: a figure to draw (``future`` None) or a call."""
+
+    fn: Callable[..., Any]
+    args: tuple
+    kwargs: dict
+    future: Future | None
+    worker: int = field(default=-1)
+
+    def draw(self, dpi: int) -> bytes:
+        return figure_png(self.fn(*self.args, **self.kwargs), dpi=dpi)
+
+    def run_here(self) -> None:
+        future: Any = self.future
+        try:
+            value = self.fn(*self.args, **self.kwargs)
+        except Exception as exc:
+            future.set_exception(exc)
+        else:
+            future.set_result(value)
+
+
+class _CallFuture(Future):
+    """The future of :meth:`FigureDrawer.call`: waiting for it collects the drawer's answers
+    (nothing else reads them while the caller waits)."""
+
+    def __init__(self, settle: Callable[[Future, float | None], None]) -> None:
+        super().__init__()
+        self._settle = settle
+
+    def result(self, timeout: float | None = None) -> Any:
+        self._settle(self, timeout)
+        return super().result(timeout=0)  # not answered by now: TimeoutError, never a hang
+
+    def exception(self, timeout: float | None = None) -> BaseException | None:
+        self._settle(self, timeout)
+        return super().exception(timeout=0)
+
+
+class _DrawerExecutor(Executor):
+    """:meth:`FigureDrawer.call` as an :class:`~concurrent.futures.Executor`."""
+
+    def __init__(self, drawer: FigureDrawer) -> None:
+        self._drawer = drawer
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        return self._drawer.call(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Nothing: the drawer's owner closes it."""
+
+
+def _answer(future: Future, kind: str, value: Any) -> None:
+    """Answer a call's ``future`` with a worker's reply (the pickled value, or the error)."""
+    if future.cancelled():
+        return
+    if kind == "ok":
+        try:
+            future.set_result(pickle.loads(value))
+        except Exception as exc:  # a value that pickles but does not load here
+            future.set_exception(exc)
+    else:
+        future.set_exception(value)
 
 
 def _feed(items: queue.SimpleQueue, conn: Any, send_end: bool = True,
@@ -705,8 +856,9 @@ def _receive_task(conn: Any, message: Any) -> Any:
 
 
 def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> None:
-    """A worker of :class:`FigureDrawer`: draw each task received, answer with the PNG bytes
-    or the exception; end when the pipe closes or on ``None``.
+    """A worker of :class:`FigureDrawer`: draw each figure received (or run each call), answer
+    with the PNG bytes (the pickled value) or the exception; end when the pipe closes or on
+    ``None``.
 
     The answers are sent by a thread of their own: a worker drawing its next figure never
     waits for the caller to read the last one (nor the caller, sending a task, for a worker
@@ -726,13 +878,17 @@ def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> N
                 message = conn.recv()
                 if message is None:
                     break
-                name, make, args = _receive_task(conn, message)
+                kind, key, fn, args, kwargs = _receive_task(conn, message)
             except (EOFError, OSError):
                 return
             try:
-                reply: tuple = ("ok", name, figure_png(make(*args), dpi=dpi))
+                if kind == "figure":
+                    value = figure_png(fn(*args, **kwargs), dpi=dpi)
+                else:  # pickled here: a value that does not pickle is the call's error
+                    value = pickle.dumps(fn(*args, **kwargs), protocol=pickle.HIGHEST_PROTOCOL)
+                reply: tuple = ("ok", key, value)
             except Exception as exc:  # raised again by the caller
-                reply = ("error", name, _picklable(exc))
+                reply = ("error", key, _picklable(exc))
             answers.put(reply)
         answers.put(None)
         sender.join()  # the last answers out before the process ends

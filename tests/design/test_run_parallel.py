@@ -8,6 +8,9 @@ import re
 import signal
 import subprocess
 import sys
+import time
+from concurrent.futures import CancelledError
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +27,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def study():
+def inputs():
     """Two lightly damped rotations, two cases and a trade-off; time histories of 50,001
     samples, long enough that the figures draw envelopes and the drawer shares the arrays
     through memory (more than a megabyte)."""
@@ -37,6 +40,12 @@ def study():
         "version": 1, "duration": 0.5, "tradeoff": {"case": "energy", "voltage_limit": 1e-3},
         "cases": [{"name": "energy", "Q": "identity"},
                   {"name": "limited", "Q": "identity", "at_voltage_limit": True}]})
+    return model, design
+
+
+@pytest.fixture(scope="module")
+def study(inputs):
+    model, design = inputs
     return design_study(model, design, dt=1e-5)
 
 
@@ -113,6 +122,91 @@ def test_a_killed_worker_of_the_fork_server_leaves_its_figures_here(study, seria
         proc.join()
         pngs = _draw_in(drawer, study)
     assert pngs == serial_pngs
+
+
+def _sleep_unless_in(pid, seconds):
+    """The pid it runs in; sleeps ``seconds`` first unless that is ``pid``."""
+    if os.getpid() != pid:
+        time.sleep(seconds)
+    return os.getpid()
+
+
+def _bad_call(n):
+    raise InputError(f"call {n}: bad input")
+
+
+def _a_closure():
+    return lambda: None
+
+
+@pytest.mark.parametrize(("processes", "preload"), [
+    (0, None), (1, None), (2, ("design.studies.study",))])
+def test_the_sweep_in_a_worker_is_the_one_computed_here(inputs, study, processes, preload):
+    """design_study(executor=drawer.executor) runs the trade-off in a worker beside the
+    cases: every array of it is the same, bit for bit, as the sweep run in this process (the
+    worker has the caller's BLAS and the same inputs), and so is everything the study
+    reports."""
+    model, design = inputs
+    with FigureDrawer(processes=processes, preload=preload) as drawer:
+        where = drawer.call(os.getpid).result()
+        remote = design_study(model, design, dt=1e-5, executor=drawer.executor)
+    assert (where == os.getpid()) == (processes == 0)
+    for f in fields(study.tradeoff):
+        a, b = getattr(study.tradeoff, f.name), getattr(remote.tradeoff, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        else:
+            assert a == b, f.name
+    assert remote.limits.equals(study.limits) and remote.damping.equals(study.damping)
+    assert remote.record == study.record
+
+
+def test_a_call_raises_its_error_and_the_drawer_goes_on():
+    with FigureDrawer(processes=1) as drawer:
+        failed = drawer.call(_bad_call, 2)
+        with pytest.raises(InputError, match="call 2: bad input"):
+            failed.result()
+        assert isinstance(failed.exception(), InputError)
+        unpicklable = drawer.call(_a_closure)  # the value, not the call, fails to pickle
+        with pytest.raises(Exception, match=r"pickle|local object"):
+            unpicklable.result()
+        drawer.submit("fine", axes, None)
+        assert drawer.results()["fine"][:4] == b"\x89PNG"
+
+
+def test_a_call_of_a_killed_worker_runs_here():
+    with FigureDrawer(processes=1) as drawer:
+        call = drawer.call(_sleep_unless_in, os.getpid(), 60)
+        proc = drawer._workers[0][0]
+        os.kill(proc.pid, signal.SIGKILL)
+        t = time.monotonic()
+        assert call.result() == os.getpid()  # not the worker's after 60 s
+    assert time.monotonic() - t < 30
+
+
+def test_an_unanswered_call_is_cancelled_when_the_drawer_closes():
+    with pytest.raises(RuntimeError, match="numerics failed"):
+        with FigureDrawer(processes=1) as drawer:
+            call = drawer.call(_sleep_unless_in, os.getpid(), 60)
+            with pytest.raises(TimeoutError):
+                call.result(timeout=0.2)
+            raise RuntimeError("numerics failed")
+    assert call.cancelled()
+    with pytest.raises(CancelledError):
+        call.result()
+
+
+def test_figures_go_to_the_worker_without_a_call():
+    """A task goes to the worker with the fewest unanswered tasks and, of those, the fewest
+    calls: while one worker runs the sweep, the other takes the figures."""
+    with FigureDrawer(processes=2) as drawer:
+        call = drawer.call(_sleep_unless_in, os.getpid(), 0.5)
+        drawer.submit("a", axes, None)
+        drawer.submit("b", axes, None)
+        busy = next(job.worker for job in drawer._pending.values() if job.future is call)
+        assert {drawer._pending[name].worker for name in "ab"} == {1 - busy}
+        assert call.result() != os.getpid()
+        assert set(drawer.results()) == {"a", "b"}
 
 
 _EARLY_EXCEPTION = r"""
