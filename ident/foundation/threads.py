@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterator, Mapping
 
 from ident.foundation.errors import InputError
@@ -51,6 +52,10 @@ BLAS_THREADS_ENV = "PIEZO_BLAS_THREADS"
 
 # the thread-count variables the BLAS libraries read when they are loaded (OpenBLAS, MKL, BLIS)
 BLAS_ENV_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+
+# the modules through which the project's BLAS libraries are loaded (numpy's and scipy's
+# OpenBLAS): while neither is imported, no BLAS library is loaded
+_BLAS_CARRIERS = ("numpy", "scipy")
 
 # the user's own choice of threads, which the command line leaves alone (OpenBLAS and MKL also
 # read OMP_NUM_THREADS when their own variable is not set)
@@ -113,7 +118,8 @@ def blas_threads(limit: int | None) -> Iterator[None]:
     Notes
     -----
     The BLAS libraries loaded on entry are set to ``limit`` threads (threadpoolctl) and set
-    back on exit. The variables :data:`BLAS_ENV_VARS` are ``limit`` inside the block and
+    back on exit; with neither numpy nor scipy imported, none is loaded, and threadpoolctl is
+    not imported. The variables :data:`BLAS_ENV_VARS` are ``limit`` inside the block and
     restored on exit: a BLAS library loaded inside the block, and a process started inside it,
     start with ``limit`` threads and keep them. The thread count of a BLAS library is a
     setting of the whole process: do not enter this from several threads with different
@@ -130,11 +136,16 @@ def blas_threads(limit: int | None) -> Iterator[None]:
     if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
         raise InputError(f"limit: expected None or a whole number of BLAS threads >= 1, got "
                          f"{limit!r}")
-    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
-
     saved = {name: os.environ.get(name) for name in BLAS_ENV_VARS}
     os.environ.update(dict.fromkeys(BLAS_ENV_VARS, str(limit)))
     try:
+        if not any(name in sys.modules for name in _BLAS_CARRIERS):
+            # nothing loaded yet to limit (the command line, before a command imports numpy):
+            # the variables are enough, and threadpoolctl's import (17 ms) is saved
+            yield
+            return
+        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
+
         with threadpool_limits(limits=limit, user_api="blas"):
             yield
     finally:

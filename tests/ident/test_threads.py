@@ -87,13 +87,14 @@ import json, os, subprocess, sys
 from ident.foundation.threads import blas_threads
 assert "numpy" not in sys.modules
 with blas_threads(1):
+    untouched = "threadpoolctl" not in sys.modules  # nothing loaded to limit: not imported
     import numpy, scipy.linalg  # loaded inside: the environment variables set their count
     from threadpoolctl import threadpool_info
     inside = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
     child = subprocess.run([sys.executable, "-c",
                             "import os; print(os.environ.get('OPENBLAS_NUM_THREADS'))"],
                            capture_output=True, text=True, check=True).stdout.strip()
-print(json.dumps({"inside": inside, "child": child,
+print(json.dumps({"inside": inside, "child": child, "untouched": untouched,
                   "after": os.environ.get("OPENBLAS_NUM_THREADS")}))
 """
 
@@ -108,6 +109,7 @@ def test_a_library_loaded_inside_and_a_child_process_get_the_limit():
     assert out["inside"] and set(out["inside"]) == {1}  # numpy's and scipy's (pip wheels)
     assert out["child"] == "1"
     assert out["after"] == "4"
+    assert out["untouched"]
 
 
 @pytest.mark.parametrize(("env", "expected"), [
