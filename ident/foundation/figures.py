@@ -289,17 +289,42 @@ def figure_png(
     canvas = figure.canvas
     if not isinstance(canvas, FigureCanvasAgg):
         canvas = FigureCanvasAgg(figure)
-    buf = io.BytesIO()
     dpi_before = figure.dpi
     figure.dpi = dpi
     try:
-        canvas.print_png(buf)
+        canvas.draw()
+        data = _encode_png(canvas.buffer_rgba(), dpi)
     finally:
         figure.dpi = dpi_before
-    data = buf.getvalue()
     if path is not None:
         atomic_write_bytes(path, data)
     return data
+
+
+# zlib level of the PNG files: 3 against matplotlib's (Pillow's) 6 took two thirds of the time
+# to encode the four figures of piezo run (139 ms against 208 ms, as RGB) for files of the same
+# size (0.98 of them); both lossless
+_PNG_LEVEL = 3
+
+
+def _encode_png(rgba: Any, dpi: int) -> bytes:
+    """The PNG of a rendered ``(h, w, 4)`` RGBA buffer, as RGB when it is opaque everywhere (a
+    quarter fewer bytes to compress; the same pixels), with matplotlib's ``Software`` text and
+    the resolution ``dpi``, as ``savefig`` writes them."""
+    import matplotlib as mpl
+    import numpy as np
+    from PIL import Image, PngImagePlugin
+
+    pixels = np.asarray(rgba)
+    height, width = pixels.shape[:2]
+    image = Image.frombuffer("RGBA", (width, height), pixels, "raw", "RGBA", 0, 1)
+    if pixels[..., 3].min(initial=255) == 255:
+        image = image.convert("RGB")
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
+    out = io.BytesIO()
+    image.save(out, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=_PNG_LEVEL)
+    return out.getvalue()
 
 
 FIGURE_PROCESSES_ENV = "PIEZO_FIGURE_PROCESSES"

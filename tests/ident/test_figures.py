@@ -18,6 +18,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
+from PIL import Image
 
 from ident.foundation.figures import MARGINS, figure_png, new_figure
 
@@ -148,10 +149,18 @@ def _savefig_png(fig: Figure, dpi: int) -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.parametrize("layout", ["fixed", "constrained", None])
-def test_figure_png_is_what_savefig_writes(layout):
-    # figure_png draws once; Figure.savefig lays out in a first draw and prints in a second
-    make = lambda: new_figure((5.0, 3.0), layout=layout)  # noqa: E731
+def _decoded(png: bytes) -> tuple[str, dict, np.ndarray]:
+    image = Image.open(io.BytesIO(png))
+    return image.mode, image.info, np.asarray(image.convert("RGBA"))
+
+
+@pytest.mark.parametrize(("layout", "facecolor"), [
+    ("fixed", "white"), ("constrained", "white"), (None, "white"), ("fixed", "none")])
+def test_figure_png_is_what_savefig_writes(layout, facecolor):
+    """The same pixels, text and resolution as Figure.savefig (figure_png draws once, savefig
+    lays out in a first draw and prints in a second), stored as RGB where the figure is opaque
+    (savefig stores RGBA) and as RGBA where it is not."""
+    make = lambda: new_figure((5.0, 3.0), layout=layout, facecolor=facecolor)  # noqa: E731
     figs = []
     for _ in range(2):
         fig = make()
@@ -161,7 +170,11 @@ def test_figure_png_is_what_savefig_writes(layout):
         ax.set_title("a title")
         ax.legend()
         figs.append(fig)
-    assert figure_png(figs[0], dpi=120) == _savefig_png(figs[1], dpi=120)
+    mode, info, pixels = _decoded(figure_png(figs[0], dpi=120))
+    ref_mode, ref_info, ref_pixels = _decoded(_savefig_png(figs[1], dpi=120))
+    assert np.array_equal(pixels, ref_pixels)
+    assert info == ref_info  # matplotlib's "Software" text and the dpi
+    assert ref_mode == "RGBA" and mode == ("RGB" if facecolor == "white" else "RGBA")
     assert figs[0].dpi == figs[1].dpi  # the figure's own dpi is put back
 
 
