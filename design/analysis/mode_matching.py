@@ -140,33 +140,44 @@ def match_modes(
             eta = np.abs(np.linalg.lstsq(V_r, V_c, rcond=None)[0])
         eta = np.where(np.isfinite(eta), eta, 0.0)
         eta /= np.maximum(np.linalg.norm(eta, axis=0, keepdims=True), np.finfo(float).tiny)
-    modes_r = [np.flatnonzero(number == k) for k in range(1, int(number.max(initial=0)) + 1)]
-    units = [np.flatnonzero(number_c == k) for k in range(1, int(number_c.max(initial=0)) + 1)]
+    k = int(number.max(initial=0))
+    k_c = int(number_c.max(initial=0))
     # participation of each closed-loop unit (a pair or a real eigenvalue) in each reference
-    # mode (both members of a pair); greedy by participation, a unit kept whole when it fits
-    score = np.array([[eta[np.ix_(mr, u)].sum() / u.size for mr in modes_r] for u in units])
-    free = np.array([mr.size for mr in modes_r])
+    # mode (both members of a pair): the sums of eta over the mode's rows and the unit's
+    # columns, by indicator matrices; greedy by participation, a unit kept whole when it fits
+    in_mode = np.zeros((k, lam_r.size))
+    in_mode[number - 1, np.arange(lam_r.size)] = 1.0
+    in_unit = np.zeros((lam_c.size, k_c))
+    in_unit[np.arange(lam_c.size), number_c - 1] = 1.0
+    unit_size = in_unit.sum(axis=0)
+    score = (in_mode @ eta @ in_unit).T / unit_size[:, None]  # (units, modes)
+    units = [np.flatnonzero(number_c == u) for u in range(1, k_c + 1)]
+    free = in_mode.sum(axis=1).astype(int)
     mode_c = np.zeros(lam_c.size, dtype=int)
-    for flat in np.argsort(-score, axis=None, kind="stable"):
-        ui, mi = np.unravel_index(flat, score.shape)
+    placed = 0
+    for flat in np.argsort(-score, axis=None, kind="stable").tolist():
+        ui, mi = divmod(flat, k)
         u = units[ui]
         if mode_c[u[0]] == 0 and free[mi] >= u.size:
             mode_c[u] = mi + 1
             free[mi] -= u.size
+            placed += 1
+            if placed == k_c:
+                break
     for j in np.flatnonzero(mode_c == 0):  # leftovers: one eigenvalue at a time
-        mi = max(np.flatnonzero(free > 0), key=lambda i: eta[modes_r[i], j].sum())
+        mi = max(np.flatnonzero(free > 0), key=lambda i: eta[number == i + 1, j].sum())
         mode_c[j] = mi + 1
         free[mi] -= 1
-    k = int(number.max(initial=0))
     omega_ref, zeta_ref = np.empty(k), np.empty(k)
     omega, zeta = np.empty(k), np.empty(k)
     lam_mode = np.empty(k, dtype=complex)
     z_c = _zeta(lam_c)
+    z_r = _zeta(lam_r)
     for mode in range(1, k + 1):
         members = np.flatnonzero(number == mode)
         rep = members[np.argmax(lam_r[members].imag)]
         omega_ref[mode - 1] = abs(lam_r[rep])
-        zeta_ref[mode - 1] = _zeta(lam_r[rep : rep + 1])[0]
+        zeta_ref[mode - 1] = z_r[rep]
         matched = np.flatnonzero(mode_c == mode)
         worst = matched[np.argmin(z_c[matched])]
         lam_w = lam_c[worst]
