@@ -11,7 +11,7 @@ import numpy as np
 
 from design.analysis.simulation import TimeResponse
 from ident.foundation.errors import InputError
-from ident.foundation.figures import axes, envelope, minor_ticks_in_view
+from ident.foundation.figures import axes, envelope, minor_ticks_in_view, plain_log_labels
 from ident.foundation.validation import check_choice
 
 if TYPE_CHECKING:
@@ -122,6 +122,7 @@ def plot_damping(table: pd.DataFrame, *, ax: Axes | None = None) -> list[BarCont
     ax.set_xlabel("mode")
     ax.set_ylabel("damping ratio zeta [-]")
     ax.set_yscale("log")
+    plain_log_labels(ax)
     values = np.concatenate([np.asarray(b.datavalues, dtype=float) for b in bars])
     values = values[np.isfinite(values) & (values > 0)]
     if values.size:  # room above the tallest bar (a factor 2 on the log axis)
@@ -333,6 +334,7 @@ def plot_tradeoff(
     ax.set_ylabel("zeta [-]")
     ax.grid(True, which="both", alpha=0.25)
     minor_ticks_in_view(ax)
+    plain_log_labels(ax)
     # the voltage spans five or more decades: a minor tick (and grid line) at 2..9 of each adds
     # 48 lines a panel that tell nothing the decades do not, and were two fifths of the
     # trade-off figure's drawing (issue 15); the damping axis keeps its minor ticks (one or two

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from ident.foundation.errors import InputError
-from ident.foundation.figures import axes, new_figure
+from ident.foundation.figures import axes, new_figure, plain_log_labels
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -132,6 +132,7 @@ def plot_spillover(result: SpilloverResult, *, n_modes: int | None = None,
             lines.append(line)
     ax.axhline(0.0, color="tab:red", lw=0.8)
     ax.set_xscale("log")
+    plain_log_labels(ax)
     ax.set_xlabel("open-loop frequency omega [rad/s]")
     ax.set_ylabel("damping ratio zeta [-]")
     ax.grid(True, alpha=0.3)

@@ -45,6 +45,7 @@ import io
 import os
 import pickle
 import queue
+import re
 import sys
 import threading
 import traceback
@@ -62,7 +63,8 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure, SubFigure
 
 __all__ = ["DISPLAY_COLUMNS", "FIGURE_PROCESSES_ENV", "MARGINS", "FigureDrawer", "axes",
-           "envelope", "figure_png", "figure_processes", "minor_ticks_in_view", "new_figure"]
+           "envelope", "figure_png", "figure_processes", "minor_ticks_in_view", "new_figure",
+           "plain_log_labels"]
 
 # Fixed margins [in] at a 10 pt font, for axes with tick labels and axis labels on the left
 # and at the bottom: room for a y label and tick labels of up to 8 characters ("-0.00025",
@@ -154,6 +156,65 @@ def minor_ticks_in_view(ax: Axes) -> None:
     for axis in (ax.xaxis, ax.yaxis):
         if axis.get_scale() == "log":
             axis.set_minor_locator(InView(axis.get_minor_locator()))
+
+
+def plain_log_labels(ax: Axes) -> None:
+    """Label the ticks of ``ax``'s log axes in plain text: ``10⁻³``, ``2×10⁻²``.
+
+    matplotlib's labels of a log axis are math text (``$\\mathdefault{10^{-3}}$``), parsed by
+    its math-text parser for every new label: 70 ms of the 0.39 s that a worker took to draw the
+    trade-off figure (issue 15). The same labels in Unicode superscripts go through the text
+    path; any other label (a negative or a symmetric-log one) stays math text. Call after the
+    axis' scale is set.
+    """
+    for axis in (ax.xaxis, ax.yaxis):
+        if axis.get_scale() == "log":
+            plain = _plain_log_formatter()
+            axis.set_major_formatter(plain(axis.get_major_formatter()))
+            axis.set_minor_formatter(plain(axis.get_minor_formatter()))
+
+
+# a log axis' math-text label: 10^{e} or m\times10^{e}
+_LOG_LABEL = re.compile(r"^\$\\mathdefault\{(?:(\d+(?:\.\d+)?)\\times)?10\^\{(-?\d+)\}\}\$$")
+_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+@functools.cache
+def _plain_log_formatter() -> Any:
+    """The formatter class of :func:`plain_log_labels` (defined once matplotlib is loaded): it
+    wraps an axis' own formatter and rewrites its math-text labels."""
+    from matplotlib.ticker import Formatter
+
+    class PlainLog(Formatter):
+        def __init__(self, base: Any) -> None:
+            self.base = base
+
+        def set_axis(self, axis: Any) -> None:
+            super().set_axis(axis)
+            self.base.set_axis(axis)
+
+        def set_locs(self, locs: Any) -> None:
+            super().set_locs(locs)
+            self.base.set_locs(locs)  # a log formatter picks the labelled minor ticks here
+
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            text = self.base(x, pos)
+            match = _LOG_LABEL.match(text)
+            if match is None:
+                return text
+            mantissa, exponent = match.groups()
+            return (f"{mantissa}×" if mantissa else "") + "10" + exponent.translate(_SUPERSCRIPT)
+
+        def format_data(self, value: float) -> str:
+            return self.base.format_data(value)
+
+        def format_data_short(self, value: float) -> str:
+            return self.base.format_data_short(value)
+
+        def get_offset(self) -> str:
+            return self.base.get_offset()
+
+    return PlainLog
 
 
 def new_figure(figsize: tuple[float, float], **kwargs: Any) -> Figure:
@@ -923,8 +984,8 @@ def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> N
 
 def _warm_up(dpi: int) -> None:
     """Import matplotlib and draw a small figure of what the project's figures hold (log axes
-    with math-text tick labels, markers, a legend, a title): the fonts loaded, the math-text
-    parser built and the caches filled before the first figure of the caller arrives. The
+    with their plain-text tick labels, :func:`plain_log_labels`, markers, a legend, a title):
+    the fonts loaded and the caches filled before the first figure of the caller arrives. The
     first figure drawn in a process took 0.3-0.6 s longer than the same drawn again (issue 15).
     Drawing it changes nothing that a later figure shows (the tests compare the bytes)."""
     fig = new_figure((3.0, 2.0))
@@ -933,6 +994,7 @@ def _warm_up(dpi: int) -> None:
     ax.plot([1e-2], [3e-2], "x", label="up")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    plain_log_labels(ax)
     ax.grid(True, which="both", alpha=0.25)
     ax.set_title("warm up", fontsize=9, loc="left")
     ax.set_xlabel("x [-]")

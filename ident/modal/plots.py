@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ident.foundation.errors import InputError
-from ident.foundation.figures import axes
+from ident.foundation.figures import axes, plain_log_labels
 from ident.modal.extraction import STATUS_LABELS, StabilizationDiagram
 from ident.recording.datasets import FRFData, ModalResult
 
@@ -88,6 +88,7 @@ def plot_stabilization(
         keep = (frf.f >= diagram.fmin) & (frf.f <= diagram.fmax)
         (line,) = twin.semilogy(frf.f[keep], np.abs(frf.H[keep]).sum(axis=(1, 2)), color="0.3",
                                 linewidth=0.8)
+        plain_log_labels(twin)
         twin.set_ylabel("sum of |H|")
     mode_lines: list[Line2D] = []
     if modes is not None:
@@ -136,6 +137,7 @@ def plot_candidates(
     ax.set_xlim(lo, hi)
     if hi / max(lo, 1e-12) > 20:
         ax.set_xscale("log")
+        plain_log_labels(ax)
     unique: dict[str, Artist] = {}
     for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
         unique.setdefault(label, handle)  # one entry per class over the sub-bands
@@ -149,6 +151,7 @@ def plot_candidates(
         keep = (frf.f >= lo) & (frf.f <= hi)
         (line,) = twin.semilogy(frf.f[keep], np.abs(frf.H[keep]).sum(axis=(1, 2)), color="0.3",
                                 linewidth=0.8)
+        plain_log_labels(twin)
         twin.set_ylabel("sum of |H|")
     return {"diagrams": drawn, "selected": sel, "rejected": rej, "frf": line}
 
@@ -195,6 +198,7 @@ def plot_frf(
         R = modes.phi[output] * modes.L[:, input]
         synth = (R / (jw - lam) + R.conj() / (jw - lam.conj())).sum(axis=1)
         lines += ax.semilogy(frf.f, np.abs(synth), "--", label="modal synthesis", linewidth=0.9)
+    plain_log_labels(ax)
     ax.set_xlabel("frequency f [Hz]")
     unit = f"{out_units[output]}/{in_units[input]}".strip("/")
     ax.set_ylabel(f"|H| [{unit}]" if unit else "|H|")

@@ -233,3 +233,54 @@ def test_minor_ticks_in_view_draw_the_same_figure():
         locs0, locs1 = axis0.get_minorticklocs(), axis1.get_minorticklocs()
         assert np.array_equal(locs1, locs0[(locs0 >= lo) & (locs0 <= hi)])
         assert len(locs1) < len(locs0)  # the decades around the view: ticks never drawn
+
+
+def test_plain_log_labels_are_the_math_text_labels_in_unicode(monkeypatch):
+    """The same ticks, each label the math-text one written out (10^{-3} -> 10⁻³, 2\\times10^{-2}
+    -> 2×10⁻², unlabelled minor ticks stay empty), and no math text parsed to draw them; a
+    linear axis keeps its formatter."""
+    import matplotlib.mathtext
+
+    from ident.foundation.figures import plain_log_labels
+
+    def figure(plain):
+        fig = new_figure((4.0, 3.0))
+        ax = fig.add_subplot()
+        ax.plot([3e-4, 360.0], [0.017, 0.031])  # x: six decades; y: one, minor ticks labelled
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        linear = ax.twinx()
+        linear.plot([3e-4, 360.0], [-2.0, 5.0])
+        if plain:
+            plain_log_labels(ax)
+            plain_log_labels(linear)
+        fig.canvas = FigureCanvasAgg(fig)
+        fig.canvas.draw()
+        return ax, linear
+
+    (ax0, lin0), (ax1, lin1) = figure(False), figure(True)
+    sup = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+    def written_out(text):
+        if not text:
+            return text
+        body = text.removeprefix("$\\mathdefault{").removesuffix("}$")
+        mantissa, _, power = body.rpartition("10^{")
+        return mantissa.replace("\\times", "×") + "10" + power.rstrip("}").translate(sup)
+
+    for axis0, axis1 in ((ax0.xaxis, ax1.xaxis), (ax0.yaxis, ax1.yaxis)):
+        for which in ("major", "minor"):
+            ticks0 = axis0.get_ticklabels(which=which)
+            ticks1 = axis1.get_ticklabels(which=which)
+            assert [t.get_position() for t in ticks1] == [t.get_position() for t in ticks0]
+            assert [t.get_text() for t in ticks1] == [written_out(t.get_text()) for t in ticks0]
+    labelled = [t.get_text() for t in ax1.yaxis.get_ticklabels(which="minor") if t.get_text()]
+    assert labelled and all("×10⁻" in text for text in labelled)
+    assert [t.get_text() for t in lin1.get_yticklabels()] == [
+        t.get_text() for t in lin0.get_yticklabels()]
+    parsed = []
+    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse",
+                        lambda self, s, *a, **k: parsed.append(s))
+    fig = ax1.figure
+    fig.canvas.draw()
+    assert parsed == []
