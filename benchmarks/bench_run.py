@@ -139,6 +139,11 @@ t0 = time.perf_counter()
 def mark(name, since):
     now = time.perf_counter(); T[name] = T.get(name, 0.0) + now - since; return now
 t = time.perf_counter()
+from ident.foundation.threads import blas_threads, cli_blas_threads
+# as piezo run: the BLAS limit first (its variables reach the figure server, whose workers
+# run the trade-off sweep), then the drawer, then the numerics' imports
+limit = blas_threads(cli_blas_threads())
+limit.__enter__()
 from ident.foundation.figures import FigureDrawer
 drawer = FigureDrawer(preload=("design.studies.study",))
 t = mark("start the figure server (its module, numpy)", t)
@@ -153,7 +158,6 @@ import ident.modal.automatic as am
 import design.studies.study as st
 import ident.foundation.figures as ff
 t = mark("import the workflow (project, scipy.optimize, mcap)", t)
-from ident.foundation.threads import blas_threads, cli_blas_threads
 
 def timed(module, name, label):
     f = getattr(module, name, None)
@@ -181,20 +185,20 @@ timed(ff._CallFuture, "result", "design: waited for the trade-off sweep (run in 
 timed(ff.FigureDrawer, "submit", "figures: submit (pickle, send)")
 timed(ff.FigureDrawer, "results", "figures: waited for, after the numerics")
 timed(wf, "write_workflow", "write outputs (tables, reports, files)")
-with blas_threads(cli_blas_threads()):
+s = time.perf_counter()
+with drawer:
+    result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0,
+                             figures=drawer)
+written = wf.write_workflow(result, sys.argv[3])
+T["run (total, after imports)"] = time.perf_counter() - s
+T["process (total)"] = time.perf_counter() - t0
+if len(sys.argv) > 4:  # the same figures drawn here, afterwards: what the workers hide
+    from ident.foundation.figures import figure_png
     s = time.perf_counter()
-    with drawer:
-        result = wf.run_workflow(sys.argv[1], sys.argv[2], fmin=10.0, fmax=3900.0,
-                                 figures=drawer)
-    written = wf.write_workflow(result, sys.argv[3])
-    T["run (total, after imports)"] = time.perf_counter() - s
-    T["process (total)"] = time.perf_counter() - t0
-    if len(sys.argv) > 4:  # the same figures drawn here, afterwards: what the workers hide
-        from ident.foundation.figures import figure_png
-        s = time.perf_counter()
-        for fig in st.study_figures(result.study).values():
-            figure_png(fig)
-        T["figures drawn here afterwards (make + draw, warm)"] = time.perf_counter() - s
+    for fig in st.study_figures(result.study).values():
+        figure_png(fig)
+    T["figures drawn here afterwards (make + draw, warm)"] = time.perf_counter() - s
+limit.__exit__(None, None, None)
 print(json.dumps(T))
 """
 
