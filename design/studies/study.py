@@ -382,7 +382,8 @@ def actuator_inputs_figure(study: DesignStudy) -> Figure:
                           ls="-" if k == 0 else "--", label=f"actuator {k + 1}",
                           ylabel="")
         ax.set_title(name, fontsize=8, loc="left")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+        if ax is axes[0]:  # the same two entries in every panel: one legend, at the top
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
         if ax is not axes[-1]:
             ax.set_xlabel("")
     fig.supylabel("actuator input u [V]", fontsize=9)
