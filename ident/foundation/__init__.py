@@ -36,7 +36,7 @@ units
 validation
     Validation at the public boundary: one helper per kind of check.
 warm_figures
-    Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
+    Imported by the fork server of :class:`~ident.foundation.figures.FigureDrawer` (its.
 """
 
 from ident.foundation.lazy import lazy_exports
@@ -64,6 +64,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "figure_processes": "ident.foundation.figures",
     "minor_ticks_in_view": "ident.foundation.figures",
     "new_figure": "ident.foundation.figures",
+    "plain_log_labels": "ident.foundation.figures",
     "lazy_exports": "ident.foundation.lazy",
     "DEFAULT_MAX_MEMORY": "ident.foundation.limits",
     "MAX_MEMORY_ENV": "ident.foundation.limits",
