@@ -635,7 +635,9 @@ class FigureDrawer:
             for it (``result()``, ``exception()``) or calls the drawer (:meth:`submit`,
             :meth:`results`): wait for it in the thread that uses the drawer. Without workers
             (``processes=0``, or all gone) ``fn`` runs here, at once or when its worker is
-            found dead; a call unanswered when the drawer closes is cancelled.
+            found dead; a call unanswered when the drawer closes is cancelled. Waiting for it
+            raises the exception of a figure answered meanwhile, as :meth:`results` would
+            (the drawer is then closed).
 
         Raises
         ------

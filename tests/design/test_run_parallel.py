@@ -354,3 +354,16 @@ def _session(sid: int) -> set[int]:
         if int(fields[3]) == sid and fields[0] != "Z":  # state, ppid, pgrp, session
             found.add(int(stat.parent.name))
     return found
+
+
+def test_a_figure_error_met_while_waiting_for_a_call_is_raised_there():
+    """Waiting for a call reads every answer: a figure's error that arrives meanwhile is raised
+    (as results() would raise it), the drawer closed and the call cancelled."""
+    with FigureDrawer(processes=1) as drawer:
+        procs = [proc for proc, _ in drawer._workers]
+        drawer.submit("bad", _bad_figure, 5)
+        call = drawer.call(_sleep_unless_in, os.getpid(), 0.2)
+        with pytest.raises(InputError, match="figure 5: no data"):
+            call.result()
+        assert call.cancelled()
+    assert not any(proc.is_alive() for proc in procs)
