@@ -97,6 +97,37 @@ def mode_numbers(lam: np.ndarray) -> np.ndarray:
     return number
 
 
+def _participation(eta: np.ndarray, modes: list[np.ndarray],
+                   units: list[np.ndarray]) -> np.ndarray:
+    """``(units, modes)``: ``eta[np.ix_(mode, unit)].sum() / unit.size`` for every pair.
+
+    A mode and a unit have one or two members (a real eigenvalue or a conjugate pair): the
+    up to four entries of each block are gathered at once and added in the order of that sum
+    (row by row), so that the scores, and the greedy order at a tie, are the same to the last
+    bit (a zero row or column stands for a missing member). One call took 0.50 ms of a 10-state
+    match in a loop of fancy-indexed sums; this a tenth of that (issue 15). A mode or unit of
+    more members (a repeated eigenvalue) takes that loop."""
+    if any(g.size > 2 for g in (*modes, *units)):
+        return np.array([[eta[np.ix_(mr, u)].sum() / u.size for mr in modes] for u in units])
+    n_r, n_c = eta.shape
+    padded = np.zeros((n_r + 1, n_c + 1))
+    padded[:n_r, :n_c] = eta
+
+    def members(groups: list[np.ndarray], pad: int) -> np.ndarray:
+        out = np.full((len(groups), 2), pad)
+        for i, g in enumerate(groups):
+            out[i, :g.size] = g
+        return out
+
+    r = members(modes, n_r)  # (k, 2): a mode's rows, the zero row for a missing one
+    c = members(units, n_c)  # (k_c, 2)
+    total = padded[np.ix_(r[:, 0], c[:, 0])] + padded[np.ix_(r[:, 0], c[:, 1])]
+    total = total + padded[np.ix_(r[:, 1], c[:, 0])]
+    total = total + padded[np.ix_(r[:, 1], c[:, 1])]
+    sizes = np.array([u.size for u in units], dtype=float)
+    return total.T / sizes[:, None]
+
+
 def match_modes(
     A_ref: np.ndarray, A_cl: np.ndarray, *, dt: float | None = None
 ) -> ModeMatch:
@@ -142,17 +173,12 @@ def match_modes(
         eta /= np.maximum(np.linalg.norm(eta, axis=0, keepdims=True), np.finfo(float).tiny)
     k = int(number.max(initial=0))
     k_c = int(number_c.max(initial=0))
-    # participation of each closed-loop unit (a pair or a real eigenvalue) in each reference
-    # mode (both members of a pair): the sums of eta over the mode's rows and the unit's
-    # columns, by indicator matrices; greedy by participation, a unit kept whole when it fits
-    in_mode = np.zeros((k, lam_r.size))
-    in_mode[number - 1, np.arange(lam_r.size)] = 1.0
-    in_unit = np.zeros((lam_c.size, k_c))
-    in_unit[np.arange(lam_c.size), number_c - 1] = 1.0
-    unit_size = in_unit.sum(axis=0)
-    score = (in_mode @ eta @ in_unit).T / unit_size[:, None]  # (units, modes)
+    modes_r = [np.flatnonzero(number == i) for i in range(1, k + 1)]
     units = [np.flatnonzero(number_c == u) for u in range(1, k_c + 1)]
-    free = in_mode.sum(axis=1).astype(int)
+    # participation of each closed-loop unit (a pair or a real eigenvalue) in each reference
+    # mode (both members of a pair); greedy by participation, a unit kept whole when it fits
+    score = _participation(eta, modes_r, units)  # (units, modes)
+    free = np.array([mr.size for mr in modes_r], dtype=int)
     mode_c = np.zeros(lam_c.size, dtype=int)
     placed = 0
     for flat in np.argsort(-score, axis=None, kind="stable").tolist():
@@ -165,7 +191,7 @@ def match_modes(
             if placed == k_c:
                 break
     for j in np.flatnonzero(mode_c == 0):  # leftovers: one eigenvalue at a time
-        mi = max(np.flatnonzero(free > 0), key=lambda i: eta[number == i + 1, j].sum())
+        mi = max(np.flatnonzero(free > 0), key=lambda i: eta[modes_r[i], j].sum())
         mode_c[j] = mi + 1
         free[mi] -= 1
     omega_ref, zeta_ref = np.empty(k), np.empty(k)
