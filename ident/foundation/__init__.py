@@ -31,12 +31,11 @@ text
 threads
     BLAS threads: one thread for the small-matrix work, where more threads only wait for a core.
 units
-    The units vocabulary of channel maps: the units understood, their physical quantities and
-    the.
+    The units vocabulary of channel maps: units, their quantities, aliases and ratio labels.
 validation
     Validation at the public boundary: one helper per kind of check.
 warm_figures
-    Imported by the fork server of :class:`~ident.foundation.figures.FigureDrawer` (its.
+    Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
 """
 
 from ident.foundation.lazy import lazy_exports

@@ -1,6 +1,8 @@
-"""The units vocabulary of channel maps: the units understood, their physical quantities and the
-aliases accepted for them (``"m/s2"`` is ``"m/s^2"``), and combined labels of ratios
-(``"(m/s)/N"``, ``"(1/N)*(m/s²)"``) split into the units of numerator and denominator.
+"""The units vocabulary of channel maps: units, their quantities, aliases and ratio labels.
+
+The units understood, their physical quantities and the aliases accepted for them (``"m/s2"``
+is ``"m/s^2"``), and combined labels of ratios (``"(m/s)/N"``, ``"(1/N)*(m/s²)"``) split into
+the units of numerator and denominator.
 
 A channel of a recording (:class:`ident.recording.ChannelInfo`), a DAQ CSV column header and a
 UFF record name their units in this vocabulary; anything else is a :class:`UnitError`.

@@ -1,7 +1,9 @@
-"""Imported by the fork server of :class:`~ident.foundation.figures.FigureDrawer` (its
+"""Imported by the figure workers' fork server: matplotlib loaded and warmed up once.
+
+The fork server of :class:`~ident.foundation.figures.FigureDrawer` imports it (its
 ``preload``): matplotlib imported and a small figure drawn once, so that every figure worker
-forked from the server starts warm (fonts loaded, the math-text parser built, the caches filled:
-the first figure drawn in a process took 0.3-0.6 s longer than the same drawn again, issue 15).
+forked from the server starts warm (fonts loaded, the caches filled: the first figure drawn in
+a process took 0.3-0.6 s longer than the same drawn again, issue 15).
 
 Importing this module draws that figure; nothing else imports it.
 """
