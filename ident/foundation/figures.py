@@ -49,6 +49,7 @@ import re
 import sys
 import threading
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
@@ -167,11 +168,14 @@ def plain_log_labels(ax: Axes) -> None:
     path; any other label (a negative or a symmetric-log one) stays math text. Call after the
     axis' scale is set.
     """
+    plain = _plain_log_formatter()
     for axis in (ax.xaxis, ax.yaxis):
-        if axis.get_scale() == "log":
-            plain = _plain_log_formatter()
-            axis.set_major_formatter(plain(axis.get_major_formatter()))
-            axis.set_minor_formatter(plain(axis.get_minor_formatter()))
+        if axis.get_scale() != "log":
+            continue
+        for formatter, setter in ((axis.get_major_formatter(), axis.set_major_formatter),
+                                  (axis.get_minor_formatter(), axis.set_minor_formatter)):
+            if not isinstance(formatter, plain):  # called again on the same axes: as it is
+                setter(plain(formatter))
 
 
 # a log axis' math-text label: 10^{e} or m\times10^{e}
@@ -353,7 +357,7 @@ def figure_png(
     dpi_before = figure.dpi
     figure.dpi = dpi
     try:
-        canvas.draw()
+        FigureCanvasAgg.draw(canvas)  # Agg's own draw (a GUI canvas' draw would redraw it)
         data = _encode_png(canvas.buffer_rgba(), dpi)
     finally:
         figure.dpi = dpi_before
@@ -467,15 +471,18 @@ class FigureDrawer:
     a :class:`matplotlib.figure.Figure` from its arguments; function and arguments are pickled
     to the worker (a module-level function, and data that pickle cheaply: pass what the figure
     reads, not more). A call (:meth:`call`) is a function and arguments pickled the same way,
-    its value pickled back. A task goes to the worker with the fewest unfinished tasks and, of
-    those, the fewest unfinished calls (a call is as a rule longer than a figure: while one
-    worker runs the sweep, the other takes the figures). An exception in a worker is raised
-    again by :meth:`results` (a figure's) or by the call's future (the same exception, so that
-    an :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out
-    of memory) leaves its tasks to this process, which draws its figures in :meth:`results`
-    and runs its calls when they are waited for; where no worker can be started (a daemonic
-    process may have none) all are done here. Leaving the ``with`` block (or :meth:`close`)
-    stops the workers and cancels the calls not yet answered; on an exception or Ctrl-C the
+    its value pickled back, and the warnings a task gives in a worker are issued again here
+    with its answer (under this process' filters). A task goes to the worker with the fewest
+    unfinished tasks and, of those, the fewest unfinished calls (a call is as a rule longer
+    than a figure: of two workers holding as many tasks, a figure goes to the one not running
+    the sweep). An exception in a worker is raised again by :meth:`results` (a figure's) or by
+    the call's future (the same exception, so that an
+    :class:`~ident.foundation.errors.InputError` stays one). A worker that dies (killed, out
+    of memory) leaves its tasks to this process, which draws its figures and runs its calls
+    when it next reads the answers (waiting for a call, :meth:`submit`, :meth:`results`);
+    where no worker can be started (a daemonic process may have none) all are done here.
+    Leaving the ``with`` block (or :meth:`close`) stops the workers and cancels the calls not
+    yet answered (a worker still running one is terminated); on an exception or Ctrl-C the
     workers are terminated at once, and a worker whose caller is gone ends when its pipe
     closes, so none outlives the caller.
 
@@ -516,6 +523,7 @@ class FigureDrawer:
         self._pending: dict[str | int, _Job] = {}
         self._calls = 0
         self._executor: _DrawerExecutor | None = None
+        self._warned: dict = {}  # the registry of the workers' warnings issued here
         self._workers: list[tuple[Any, Any]] = []  # (process, connection)
         # a thread per worker sends its tasks: the caller never waits for a worker to take one
         # (a worker takes its next task when it has drawn the last)
@@ -625,8 +633,10 @@ class FigureDrawer:
 
         For the piece of numerics whose figure comes last (``piezo run``'s trade-off sweep): it
         runs beside the caller's own work. The worker computes with the BLAS threads the
-        caller had when the drawer was made (the server inherits the caller's environment, a
-        forked worker its libraries), so the value is the one computed here.
+        caller had when the drawer was made (a forked worker shares its libraries; the fork
+        server inherits its environment, as :func:`~ident.foundation.threads.blas_threads`
+        sets it, when this drawer is the first to start the server in the process), so the
+        value is the one computed here.
 
         Returns
         -------
@@ -653,15 +663,20 @@ class FigureDrawer:
     @property
     def executor(self) -> Executor:
         """:meth:`call` as a :class:`concurrent.futures.Executor` (``submit(fn, *args,
-        **kwargs)``), for code that takes any executor; its ``shutdown`` leaves the workers to
-        the drawer's owner."""
+        **kwargs)``), for code that submits to an executor and waits with ``result()`` or
+        ``exception()`` in the drawer's thread, as :func:`design.studies.study.design_study`
+        does. The answers are read only then (or when the drawer is used):
+        :func:`concurrent.futures.wait`, ``as_completed`` and done-callbacks do not read them,
+        and waiting from another thread is not supported. Its ``shutdown`` does nothing: the
+        drawer's owner closes the workers."""
         if self._executor is None:
             self._executor = _DrawerExecutor(self)
         return self._executor
 
     def _send(self, key: str | int, job: _Job) -> bool:
         """Send ``job`` to the worker with the fewest unanswered tasks (of those, the fewest
-        calls: a call is as a rule longer than a figure); False: no worker, run it here."""
+        calls: a call is as a rule longer than a figure; then the first); False: no worker,
+        run it here."""
         self._collect(timeout=0.0)  # answers in (and workers found dead) before choosing
         live = [k for k, (proc, _) in enumerate(self._workers) if proc is not None]
         if not live:
@@ -714,11 +729,15 @@ class FigureDrawer:
         for conn in ready:
             k = conns[conn]
             try:
-                kind, key, value = conn.recv()
+                kind, key, value, caught = conn.recv()
             except (EOFError, OSError):
                 self._lost(k)
                 continue
             job = self._pending.pop(key)
+            try:
+                self._warn_again(caught)
+            except Exception as exc:  # a filter made a warning an error: the task's error
+                kind, value = "error", exc
             if job.future is not None:
                 _answer(job.future, kind, value)
             elif kind == "ok":
@@ -726,6 +745,13 @@ class FigureDrawer:
             else:
                 self.close(terminate=True)
                 raise value
+
+    def _warn_again(self, caught: list[tuple]) -> None:
+        """Issue a worker's warnings here, under this process' filters (a filter ``"error"``
+        raises); ``"default"`` shows each once for the drawer, as for a module."""
+        for category, text, filename, lineno in caught:
+            warnings.warn_explicit(text, category, filename, lineno,
+                                   registry=self._warned)
 
     def _here(self, key: str | int, job: _Job) -> None:
         """A task whose worker is gone, done in this process."""
@@ -756,26 +782,31 @@ class FigureDrawer:
         """Stop the workers: let them finish (or with ``terminate`` kill them) and wait.
 
         With ``terminate`` a worker whose start is still waiting for the fork server is not
-        waited for: it is started to no task, sees its pipe closed and ends."""
+        waited for: it is started to no task, sees its pipe closed and ends. A worker that
+        still holds a call not answered (cancelled here: nobody will read its value) is
+        terminated, not waited for."""
         self._closing = True
+        computing = set()
         for key, job in list(self._pending.items()):  # no answer will be read
             if job.future is not None:
                 del self._pending[key]
                 job.future.cancel()
+                computing.add(job.worker)
         if self._starter is not None and not terminate:
             self._starter.join()
         for k, (proc, conn) in enumerate(self._workers):
             if proc is None:
                 continue
             started = proc.pid is not None
-            if terminate and started:
+            kill = terminate or k in computing
+            if kill and started:
                 proc.terminate()
             if k < len(self._feeders):  # the feeder sends it (asks the worker to end), and ends
                 self._queues[k].put(None)
-                if started or not terminate:
-                    self._feeders[k].join(timeout=None if terminate else 5.0)
+                if started or not kill:
+                    self._feeders[k].join(timeout=None if kill else 5.0)
             if started:
-                proc.join(timeout=None if terminate else 5.0)
+                proc.join(timeout=None if kill else 5.0)
                 if proc.is_alive():
                     proc.terminate()
                     proc.join()
@@ -969,15 +1000,20 @@ def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> N
                 kind, key, fn, args, kwargs = _receive_task(conn, message)
             except (EOFError, OSError):
                 return
-            try:
-                if kind == "figure":
-                    value = figure_png(fn(*args, **kwargs), dpi=dpi)
-                else:  # pickled here: a value that does not pickle is the call's error
-                    value = pickle.dumps(fn(*args, **kwargs), protocol=pickle.HIGHEST_PROTOCOL)
-                reply: tuple = ("ok", key, value)
-            except Exception as exc:  # raised again by the caller
-                reply = ("error", key, _picklable(exc))
-            answers.put(reply)
+            # the task's warnings go back with its answer: the caller issues them again,
+            # under its own filters, as if the task had run there
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    if kind == "figure":
+                        value = figure_png(fn(*args, **kwargs), dpi=dpi)
+                    else:  # pickled here: a value that does not pickle is the call's error
+                        value = pickle.dumps(fn(*args, **kwargs),
+                                             protocol=pickle.HIGHEST_PROTOCOL)
+                    reply: tuple = ("ok", key, value)
+                except Exception as exc:  # raised again by the caller
+                    reply = ("error", key, _picklable(exc))
+            answers.put((*reply, _warning_records(caught)))
         answers.put(None)
         sender.join()  # the last answers out before the process ends
     except KeyboardInterrupt:  # Ctrl-C reaches the whole process group: the caller reports it
@@ -1003,6 +1039,20 @@ def _warm_up(dpi: int) -> None:
     ax.set_ylabel("y [-]")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     figure_png(fig, dpi=dpi)
+
+
+def _warning_records(caught: list[warnings.WarningMessage]) -> list[tuple]:
+    """``(category, text, filename, lineno)`` of each warning, the category a picklable one
+    (a category that does not pickle: UserWarning, its name in the text)."""
+    out = []
+    for w in caught:
+        category, text = w.category, str(w.message)
+        try:
+            pickle.loads(pickle.dumps(category))
+        except Exception:
+            category, text = UserWarning, f"{w.category.__name__}: {text}"
+        out.append((category, text, w.filename, w.lineno))
+    return out
 
 
 def _picklable(exc: Exception) -> Exception:

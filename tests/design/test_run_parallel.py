@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from concurrent.futures import CancelledError
 from dataclasses import fields
 from pathlib import Path
@@ -367,3 +368,41 @@ def test_a_figure_error_met_while_waiting_for_a_call_is_raised_there():
             call.result()
         assert call.cancelled()
     assert not any(proc.is_alive() for proc in procs)
+
+
+def _warns_and_returns(text, value):
+    warnings.warn(text, RuntimeWarning, stacklevel=1)
+    return value
+
+
+def _warning_figure(text):
+    warnings.warn(text, UserWarning, stacklevel=1)
+    return axes(None)
+
+
+def test_a_task_s_warnings_are_issued_here_under_this_process_filters():
+    """A warning given in a worker comes back with the answer and is issued here: seen by
+    warnings filters and pytest.warns, and raised where the filter says "error", as if the
+    task had run here."""
+    with FigureDrawer(processes=1) as drawer:
+        call = drawer.call(_warns_and_returns, "overflow in the sweep", 3)
+        with pytest.warns(RuntimeWarning, match="overflow in the sweep"):
+            assert call.result() == 3
+        drawer.submit("warned", _warning_figure, "a glyph is missing")
+        with pytest.warns(UserWarning, match="a glyph is missing"):
+            drawer.results()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            strict = drawer.call(_warns_and_returns, "overflow again", 4)
+            with pytest.raises(RuntimeWarning, match="overflow again"):
+                strict.result()
+
+
+def test_closing_with_a_call_still_running_does_not_wait_for_it():
+    with FigureDrawer(processes=1) as drawer:
+        proc = drawer._workers[0][0]
+        call = drawer.call(_sleep_unless_in, os.getpid(), 60)
+        time.sleep(0.3)  # the worker has it
+        t = time.monotonic()
+    assert time.monotonic() - t < 3.0  # not the 5 s join, nor the 60 s call
+    assert call.cancelled() and not proc.is_alive()

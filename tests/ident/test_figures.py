@@ -284,3 +284,16 @@ def test_plain_log_labels_are_the_math_text_labels_in_unicode(monkeypatch):
     fig = ax1.figure
     fig.canvas.draw()
     assert parsed == []
+
+
+def test_plain_log_labels_twice_wraps_once():
+    from ident.foundation.figures import _plain_log_formatter, plain_log_labels
+
+    ax = new_figure((3.0, 2.0)).add_subplot()
+    ax.set_yscale("log")
+    plain_log_labels(ax)
+    plain_log_labels(ax)
+    wrapper = _plain_log_formatter()
+    formatter = ax.yaxis.get_major_formatter()
+    assert isinstance(formatter, wrapper) and not isinstance(formatter.base, wrapper)
+    assert not isinstance(ax.xaxis.get_major_formatter(), wrapper)  # linear: left alone
