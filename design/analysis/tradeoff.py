@@ -163,28 +163,19 @@ def _peak(A_cl: np.ndarray, U: np.ndarray, X0: np.ndarray, duration: float,
     B = max(1, math.isqrt(n_samples))
     nb = math.ceil(n_samples / B)
     Phi = scipy.linalg.expm(A_cl * dt)
-    UP = _orbit(U, Phi, B, right=True).reshape(-1, U.shape[1])  # (B m, N): U Phi^i, i < B
-    states = _orbit(L, np.linalg.matrix_power(Phi, B), nb, right=False)  # Phi^(b B) L, b < nb
+    rows = [U]
+    for _ in range(B - 1):
+        rows.append(rows[-1] @ Phi)
+    UP = np.concatenate(rows)  # (B m, N): U Phi^i, a block of m rows per i
+    Phi_block = np.linalg.matrix_power(Phi, B)
+    states = [L]
+    for _ in range(nb - 1):
+        states.append(Phi_block @ states[-1])
     k = L.shape[1]
-    # (B m, nb k): u of sample (b, i) at [i m:, b k:]
-    u = UP @ states.transpose(1, 0, 2).reshape(U.shape[1], -1)
+    u = UP @ np.concatenate(states, axis=1)  # (B m, nb k): u of sample (b, i) at [i m:, b k:]
     u2 = np.sum((u * u).reshape(B, U.shape[0], nb, k), axis=3)  # (B, m, nb)
     u2 = u2.transpose(2, 0, 1).reshape(nb * B, U.shape[0])[:n_samples]  # in time order
     return np.sqrt(np.max(u2, axis=0))
-
-
-def _orbit(X: np.ndarray, P: np.ndarray, count: int, *, right: bool) -> np.ndarray:
-    """``(count, ...)``: ``X P^i`` (``right``) or ``P^i X``, ``i = 0 .. count - 1``, by doubling
-    (each step one stacked product with ``P^(2^j)``): a dozen products where a loop made
-    ``count`` (about 220 for the 50,000 samples of a fast closed loop; the peak voltages of a
-    pluck then took 0.45 ms against 0.62 ms, issue 15)."""
-    out = X[None]
-    power = P
-    while out.shape[0] < count:
-        out = np.concatenate([out, out @ power if right else power @ out])
-        if out.shape[0] < count:
-            power = power @ power
-    return out[:count]
 
 
 @accepts_system()
