@@ -16,36 +16,17 @@ import warnings
 import numpy as np
 import pytest
 from scipy.optimize import brentq
+from uniform_beam import EI, LENGTH, RHOA, cantilever_toml
 
 from ident.fe.beam import MeshRoundoffWarning, build_fe, build_model, model_modes
 from ident.fe.description import load_description, parse_description
 from ident.fe.reduction import guyan, guyan_expansion
 from ident.fe.refinement import element_strains, rayleigh_ritz
 
-E, RHO, B, H, LENGTH = 68.9e9, 2700.0, 0.0165, 0.0044, 0.2286
-EI, RHOA = E * B * H**3 / 12, RHO * B * H
-
 
 def _beam(n_elements: int, *, mirrored: bool = False, scale: float = 1.0):
     """The uniform aluminium cantilever (clamped at x = 0, or mirrored: clamped at x = L)."""
-    left, right = ("free", "clamped") if mirrored else ("clamped", "free")
-    text = f"""
-version = 1
-[materials.al]
-modulus = {E * scale!r}
-density = {RHO * scale!r}
-[[segments]]
-length = {LENGTH!r}
-width = {B!r}
-thickness = {H!r}
-material = "al"
-[boundary.left]
-type = "{left}"
-[boundary.right]
-type = "{right}"
-[mesh]
-max_element_length = {LENGTH / n_elements!r}
-"""
+    text = cantilever_toml(LENGTH / n_elements, mirrored=mirrored, scale=scale)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshRoundoffWarning)
         return build_fe(parse_description(tomllib.loads(text), source="uniform.toml"))

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import scipy.sparse
 import scipy.sparse.linalg
+from uniform_beam import LENGTH, RHO, B, E, H, cantilever_toml
 
 from design.cli import main
 from ident.fe.beam import (
@@ -29,28 +30,8 @@ from ident.fe.beam import (
 from ident.fe.description import DescriptionError, parse_description
 from ident.fe.reduction import SingularStiffnessError, guyan, guyan_modes, normal_modes, serep
 
-# A uniform aluminium cantilever, the paper's beam without its patches (they add nodes)
-E, RHO, B, H, LENGTH = 68.9e9, 2700.0, 0.0165, 0.0044, 0.2286
-BEAM_TOML = f"""
-version = 1
-[materials.al]
-modulus = {E!r}
-density = {RHO!r}
-[[segments]]
-length = {LENGTH!r}
-width = {B!r}
-thickness = {H!r}
-material = "al"
-[boundary.left]
-type = "clamped"
-[boundary.right]
-type = "free"
-[[measurement_points]]
-name = "mid"
-position = 0.1
-[mesh]
-max_element_length = {{h!r}}
-"""
+# the uniform cantilever with a measurement point at mid-span (tests/ident/uniform_beam.py)
+MID = [("mid", 0.1)]
 
 
 def baseline_omega(n_elements: int, n_modes: int = 5) -> np.ndarray:
@@ -76,7 +57,7 @@ def baseline_omega(n_elements: int, n_modes: int = 5) -> np.ndarray:
 def _description(n_elements: int):
     import tomllib
 
-    return parse_description(tomllib.loads(BEAM_TOML.format(h=LENGTH / n_elements)),
+    return parse_description(tomllib.loads(cantilever_toml(LENGTH / n_elements, points=MID)),
                              source="uniform.toml")
 
 
@@ -164,7 +145,7 @@ def test_build_model_above_the_sparse_threshold_equals_the_dense_reduction():
 def test_sparse_path_refuses_rigid_body_modes_the_reduction_cannot_represent():
     import tomllib
 
-    raw = tomllib.loads(BEAM_TOML.format(h=LENGTH / 250))
+    raw = tomllib.loads(cantilever_toml(LENGTH / 250, points=MID))
     raw["boundary"] = {"left": {"type": "free"}, "right": {"type": "free"}}
     desc = parse_description(raw, source="free.toml")
     fe = build_fe(desc)
@@ -193,7 +174,7 @@ def test_model_modes_checks_n_modes():
 
 def test_piezo_beam_prints_the_baseline_frequencies(tmp_path, capsys):
     path = tmp_path / "uniform.toml"
-    path.write_text(BEAM_TOML.format(h=LENGTH / N_TEST))
+    path.write_text(cantilever_toml(LENGTH / N_TEST, points=MID))
     assert main(["beam", str(path), "--reduction", "none"]) == 0
     out = capsys.readouterr().out
     table = out.split("frequencies:")[1].splitlines()[2:7]
@@ -231,7 +212,7 @@ def test_a_mesh_beyond_the_roundoff_crossover_warns(tmp_path, capsys):
     # piezo beam prints refined frequencies (no warning at 700 elements); with -o it writes the
     # assembled model, and says so once
     path = tmp_path / "uniform.toml"
-    path.write_text(BEAM_TOML.format(h=LENGTH / n))
+    path.write_text(cantilever_toml(LENGTH / n, points=MID))
     assert main(["beam", str(path)]) == 0
     assert capsys.readouterr().err == ""
     assert main(["beam", str(path), "-o", str(tmp_path / "model.npz")]) == 0
