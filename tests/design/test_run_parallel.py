@@ -106,18 +106,10 @@ def test_an_exception_in_the_block_ends_the_workers():
     assert not any(proc.is_alive() for proc in procs)
 
 
-def test_a_killed_worker_leaves_its_figures_to_this_process(study, serial_pngs):
-    with FigureDrawer(processes=1) as drawer:
-        proc = drawer._workers[0][0]
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.join()
-        pngs = _draw_in(drawer, study)
-    assert pngs == serial_pngs
-
-
-def test_a_killed_worker_of_the_fork_server_leaves_its_figures_here(study, serial_pngs):
-    with FigureDrawer(processes=1, preload=()) as drawer:
-        drawer._started.wait(timeout=60)
+@pytest.mark.parametrize("preload", [None, ()], ids=["forked here", "fork server"])
+def test_a_killed_worker_leaves_its_figures_to_this_process(study, serial_pngs, preload):
+    with FigureDrawer(processes=1, preload=preload) as drawer:
+        drawer._started.wait(timeout=60)  # (set at once without preload)
         proc = drawer._workers[0][0]
         os.kill(proc.pid, signal.SIGKILL)
         proc.join()
