@@ -104,9 +104,9 @@ def _participation(eta: np.ndarray, modes: list[np.ndarray],
     A mode and a unit have one or two members (a real eigenvalue or a conjugate pair): the
     up to four entries of each block are gathered at once and added in the order of that sum
     (row by row), so that the scores, and the greedy order at a tie, are the same to the last
-    bit (a zero row or column stands for a missing member). One call took 0.50 ms of a 10-state
-    match in a loop of fancy-indexed sums; this a tenth of that (issue 15). A mode or unit of
-    more members (a repeated eigenvalue) takes that loop."""
+    bit (a zero row or column stands for a missing member). For 10 states the loop of
+    fancy-indexed sums took 0.12 ms, this 0.026 ms (issue 15). A mode or unit of more members
+    (a repeated eigenvalue) takes that loop."""
     if any(g.size > 2 for g in (*modes, *units)):
         return np.array([[eta[np.ix_(mr, u)].sum() / u.size for mr in modes] for u in units])
     n_r, n_c = eta.shape

@@ -186,10 +186,10 @@ def design_study(
     evaluation = None if residual is None else (Ae, Be, Ce)
     sweep = None
     if spec is not None:
-        sweep = functools.partial(
-            tradeoff, A, B, C, unscaled[spec.case].Q, unscaled[spec.case].R,
-            unscaled[spec.case].X0, excitation=excitation, duration=design.duration,
-            evaluation=evaluation)
+        base = unscaled[spec.case]
+        sweep = functools.partial(tradeoff, A, B, C, base.Q, base.R, base.X0,
+                                  excitation=excitation, duration=design.duration,
+                                  evaluation=evaluation)
     swept = None if sweep is None or executor is None else executor.submit(sweep)
     results: dict[str, OutputFeedbackResult] = {}
     limited: dict[str, dict] = {}
@@ -269,7 +269,7 @@ def design_study(
                         zeta_matched=zeta_matched)
     if on_cases is not None:
         on_cases(study)
-    if spec is None or sweep is None:
+    if spec is None or sweep is None:  # no [tradeoff] (the two are None together)
         return study
     trade = sweep() if swept is None else swept.result()
     record = {**record, "tradeoff": {
