@@ -184,6 +184,7 @@ def _check_folder(args: argparse.Namespace, suffixes: Sequence[str] = _FOLDER_FI
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ident.foundation.collector import imports_uncollected
     from ident.foundation.figures import FigureDrawer
 
     _check_folder(args, (*_FOLDER_FILES, ".npz"), recording="the input recording RECORDING",
@@ -193,7 +194,8 @@ def _run(args: argparse.Namespace) -> int:
     # and what the figures carry on the core that this process' own imports leave idle
     # (PIEZO_FIGURE_PROCESSES=0: drawn here)
     with FigureDrawer(preload=("design.studies.study",)) as drawer:
-        from design.studies.workflow import run_workflow
+        with imports_uncollected():  # 0.05 s of collections less (ident.foundation.collector)
+            from design.studies.workflow import run_workflow
 
         result = ident.cli.warn_lines(lambda: run_workflow(args.recording, args.beam,
                                                            design=args.design, point=args.point,

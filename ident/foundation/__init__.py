@@ -7,6 +7,8 @@ Modules
 -------
 atomic
     Atomic file output: a temporary file beside the target, renamed over it at the end.
+collector
+    The cyclic garbage collector around start-up imports, and in forked workers.
 config
     Reading the project's TOML files: typed key access whose errors name the file and key path.
 errors
@@ -48,6 +50,9 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "atomic_write_files": "ident.foundation.atomic",
     "atomic_write_text": "ident.foundation.atomic",
     "partial_files": "ident.foundation.atomic",
+    "freeze_and_resume": "ident.foundation.collector",
+    "imports_uncollected": "ident.foundation.collector",
+    "pause_collection": "ident.foundation.collector",
     "Reader": "ident.foundation.config",
     "load_toml": "ident.foundation.config",
     "InputError": "ident.foundation.errors",

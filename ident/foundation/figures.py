@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from ident.foundation.atomic import atomic_write_bytes
+from ident.foundation.collector import freeze_and_resume
 from ident.foundation.errors import InputError
 
 if TYPE_CHECKING:
@@ -983,6 +984,10 @@ def _serve(conn: Any, inherited: list[Any], dpi: int, warm_up: bool = True) -> N
     waits for the caller to read the last one (nor the caller, sending a task, for a worker
     sending an answer: both would wait forever once the pipe's buffers are full)."""
     try:
+        # what the worker inherited (the fork server's preload, or the caller's state) lives
+        # as long as it does: frozen, out of the way of the collections that the figures'
+        # garbage triggers (0.07 s of piezo run's four figures, ident.foundation.collector)
+        freeze_and_resume()
         for other in inherited:
             other.close()
         answers: queue.SimpleQueue = queue.SimpleQueue()

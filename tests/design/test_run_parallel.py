@@ -154,6 +154,21 @@ def test_the_sweep_in_a_worker_is_the_one_computed_here(inputs, study, processes
     assert remote.record == study.record
 
 
+def _collector_state():
+    import gc
+    return gc.isenabled(), gc.get_freeze_count()
+
+
+@pytest.mark.parametrize("preload", [None, ("json",)], ids=["forked here", "fork server"])
+def test_a_worker_collects_garbage_and_has_frozen_what_it_inherited(preload):
+    """A worker freezes what it inherited (ident.foundation.collector) and collects its own
+    garbage: with the collector off a long sweep in it would keep all its cycles."""
+    with FigureDrawer(processes=1, preload=preload) as drawer:
+        enabled, frozen = drawer.call(_collector_state).result()
+    assert enabled
+    assert frozen > 10_000  # matplotlib and numpy alone leave more than that
+
+
 def test_a_call_raises_its_error_and_the_drawer_goes_on():
     with FigureDrawer(processes=1) as drawer:
         failed = drawer.call(_bad_call, 2)
