@@ -4,6 +4,7 @@ collector's state restored (also after an error)."""
 from __future__ import annotations
 
 import gc
+import itertools
 
 import pytest
 
@@ -28,7 +29,7 @@ def test_the_block_runs_uncollected_and_what_it_built_is_frozen():
     with imports_uncollected():
         assert not gc.isenabled()
         built = [[] for _ in range(1000)]  # tracked containers, as a module's import makes
-        for a, b in zip(built, built[1:], strict=False):
+        for a, b in itertools.pairwise(built):
             a.append(b)  # and cycles among some of them
         built[-1].append(built[0])
     assert gc.isenabled()
