@@ -41,7 +41,6 @@ idle (issue 15; ``benchmarks/bench_run.py``).
 from __future__ import annotations
 
 import functools
-import io
 import os
 import pickle
 import queue
@@ -367,30 +366,53 @@ def figure_png(
     return data
 
 
-# zlib level of the PNG files: 3 against matplotlib's (Pillow's) 6 took two thirds of the time
-# to encode the four figures of piezo run (139 ms against 208 ms, as RGB) for files of the same
-# size (0.98 of them); both lossless
-_PNG_LEVEL = 3
+# The PNG files are written here, not by Pillow (matplotlib's writer): Pillow chooses a filter
+# for every row by trying all five (libpng's heuristic) and deflates with the stock zlib, which
+# took 117 ms of piezo run's four figures. Rows unfiltered and deflated by zlib-ng at level 2
+# take 46 ms and make files 0.91 times the size: a figure's rows are long runs of one colour,
+# which deflate finds unfiltered, and the differences of a filter break them up.
+_PNG_LEVEL = 2
+
+try:  # the same deflate format, about 2.5 times faster on these images (issue 15)
+    from zlib_ng import zlib_ng as _deflate
+except ImportError:  # pragma: no cover - depends on the environment
+    import zlib as _deflate  # type: ignore[no-redef]
 
 
 def _encode_png(rgba: Any, dpi: int) -> bytes:
-    """The PNG of a rendered ``(h, w, 4)`` RGBA buffer, as RGB when it is opaque everywhere (a
-    quarter fewer bytes to compress; the same pixels), with matplotlib's ``Software`` text and
-    the resolution ``dpi``, as ``savefig`` writes them."""
+    """The PNG of a rendered ``(h, w, 4)`` RGBA buffer: 8-bit RGB when it is opaque everywhere
+    (a quarter fewer bytes to compress; the same pixels), else RGBA; with matplotlib's
+    ``Software`` text and the resolution ``dpi`` (a ``pHYs`` chunk), as ``savefig`` writes
+    them (PNG specification, ISO/IEC 15948:2003, sections 5 and 11)."""
+    import struct
+
     import matplotlib as mpl
     import numpy as np
-    from PIL import Image, PngImagePlugin
 
     pixels = np.asarray(rgba)
     height, width = pixels.shape[:2]
-    image = Image.frombuffer("RGBA", (width, height), pixels, "raw", "RGBA", 0, 1)
-    if pixels[..., 3].min(initial=255) == 255:
-        image = image.convert("RGB")
-    info = PngImagePlugin.PngInfo()
-    info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
-    out = io.BytesIO()
-    image.save(out, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=_PNG_LEVEL)
-    return out.getvalue()
+    opaque = pixels[..., 3].min(initial=255) == 255
+    channels = 3 if opaque else 4
+    rows = np.empty((height, 1 + width * channels), np.uint8)
+    rows[:, 0] = 0  # filter type 0 (None) on every row
+    rows[:, 1:].reshape(height, width, channels)[...] = pixels[..., :channels]
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", _deflate.crc32(body, _deflate.crc32(kind)) & 0xFFFFFFFF))
+
+    per_metre = int(dpi / 0.0254 + 0.5)  # pixels per metre, rounded as Pillow does
+    software = f"Matplotlib version{mpl.__version__}, https://matplotlib.org/"
+    return b"".join([
+        b"\x89PNG\r\n\x1a\n",
+        # width, height, bit depth 8, colour type 2 (RGB) or 6 (RGBA), deflate, filter method 0,
+        # no interlace
+        chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)),
+        chunk(b"tEXt", b"Software\x00" + software.encode("latin-1")),
+        chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # unit: the metre
+        chunk(b"IDAT", _deflate.compress(rows, _PNG_LEVEL)),
+        chunk(b"IEND", b""),
+    ])
 
 
 FIGURE_PROCESSES_ENV = "PIEZO_FIGURE_PROCESSES"

@@ -170,12 +170,33 @@ def test_figure_png_is_what_savefig_writes(layout, facecolor):
         ax.set_title("a title")
         ax.legend()
         figs.append(fig)
-    mode, info, pixels = _decoded(figure_png(figs[0], dpi=120))
+    png = figure_png(figs[0], dpi=120)  # written by ident.foundation.figures, not Pillow
+    Image.open(io.BytesIO(png)).verify()  # Pillow checks each chunk's length and CRC
+    mode, info, pixels = _decoded(png)
     ref_mode, ref_info, ref_pixels = _decoded(_savefig_png(figs[1], dpi=120))
     assert np.array_equal(pixels, ref_pixels)
     assert info == ref_info  # matplotlib's "Software" text and the dpi
     assert ref_mode == "RGBA" and mode == ("RGB" if facecolor == "white" else "RGBA")
     assert figs[0].dpi == figs[1].dpi  # the figure's own dpi is put back
+
+
+def test_the_png_without_zlib_ng_is_the_same_image(monkeypatch):
+    """Where zlib-ng is not installed the stdlib's zlib deflates the same rows."""
+    import zlib
+
+    import ident.foundation.figures as figures
+
+    pytest.importorskip("zlib_ng", reason="the PNG files are deflated by zlib already")
+
+    fig = new_figure((3.0, 2.0))
+    fig.add_subplot().plot([0.0, 1.0, 0.5], label="a line")
+    with_ng = figure_png(fig, dpi=80)
+    monkeypatch.setattr(figures, "_deflate", zlib)
+    with_zlib = figure_png(fig, dpi=80)
+    assert with_zlib != with_ng  # (another deflate stream) ...
+    Image.open(io.BytesIO(with_zlib)).verify()
+    assert _decoded(with_zlib)[1:2] == _decoded(with_ng)[1:2]
+    assert np.array_equal(_decoded(with_zlib)[2], _decoded(with_ng)[2])  # ... the same image
 
 
 def test_envelope_keeps_every_column_extremes():
