@@ -156,26 +156,38 @@ def _peak(A_cl: np.ndarray, U: np.ndarray, X0: np.ndarray, duration: float,
     steps = min(max(1, math.ceil(duration / dt)), _MAX_STEPS)
     dt = duration / steps
     # the samples 0..steps as (block b, sample i in it), t = (b B + i) dt: the state's square
-    # root is propagated from block to block (nb steps), the B samples within a block are the
-    # stacked U Phi^i applied to all blocks' states at once (one product); B ~ sqrt(samples)
-    # keeps both loops short
+    # root is propagated from block to block, the B samples within a block are the stacked
+    # U Phi^i applied to all blocks' states at once (one product); B ~ sqrt(samples). Both
+    # sequences are built by doubling (log2 B products each, not B: 0.07 s of the 0.3 s
+    # trade-off sweep of piezo run went to the Python loop of 450 small products per call)
     n_samples = steps + 1
     B = max(1, math.isqrt(n_samples))
     nb = math.ceil(n_samples / B)
     Phi = scipy.linalg.expm(A_cl * dt)
-    rows = [U]
-    for _ in range(B - 1):
-        rows.append(rows[-1] @ Phi)
-    UP = np.concatenate(rows)  # (B m, N): U Phi^i, a block of m rows per i
-    Phi_block = np.linalg.matrix_power(Phi, B)
-    states = [L]
-    for _ in range(nb - 1):
-        states.append(Phi_block @ states[-1])
+    UP = _doubled(U, Phi, B, rows=True)  # (B m, N): U Phi^i, a block of m rows per i
+    states = _doubled(L, np.linalg.matrix_power(Phi, B), nb, rows=False)  # (N, nb k)
     k = L.shape[1]
-    u = UP @ np.concatenate(states, axis=1)  # (B m, nb k): u of sample (b, i) at [i m:, b k:]
-    u2 = np.sum((u * u).reshape(B, U.shape[0], nb, k), axis=3)  # (B, m, nb)
-    u2 = u2.transpose(2, 0, 1).reshape(nb * B, U.shape[0])[:n_samples]  # in time order
-    return np.sqrt(np.max(u2, axis=0))
+    u = UP @ states  # (B m, nb k): u of sample (b, i) at [i m:, b k:]
+    u2 = (u * u).reshape(B, U.shape[0], nb, k)
+    u2 = u2[..., 0] if k == 1 else u2.sum(axis=3)  # (B, m, nb): (no reduction over one term)
+    # the last block's samples past the record's end left out: i < n_samples - (nb - 1) B
+    last = u2[: n_samples - (nb - 1) * B, :, -1].max(axis=0)
+    return np.sqrt(np.maximum(u2[:, :, :-1].max(axis=(0, 2), initial=0.0), last))
+
+
+def _doubled(X: np.ndarray, P: np.ndarray, count: int, *, rows: bool) -> np.ndarray:
+    """``[X; X P; ..; X P^(count-1)]`` stacked by rows (``rows``), or
+    ``[X, P X, .., P^(count-1) X]`` by columns, each doubling the ones so far with one
+    product by the next power ``P^(2^j)``."""
+    out, power = X, P
+    while (out.shape[0] if rows else out.shape[1]) < count * (X.shape[0] if rows else
+                                                               X.shape[1]):
+        if rows:
+            out = np.concatenate([out, out @ power])
+        else:
+            out = np.concatenate([out, power @ out], axis=1)
+        power = power @ power
+    return out[: count * X.shape[0]] if rows else out[:, : count * X.shape[1]]
 
 
 @accepts_system()

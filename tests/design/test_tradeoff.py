@@ -94,6 +94,36 @@ def test_rms_and_peak_against_quadrature_of_the_response(truth):
     assert np.all(volt.peak >= peak * np.cos(np.pi / 20))
 
 
+@pytest.mark.parametrize(("duration", "rank"), [
+    (T, 1), (0.013, 1), (T, 3), (2e-4, 2),
+    (2.43e-4, 1)])  # 7 samples in 4 blocks of 2: the response grows past T, and the 8th
+    # sample would raise the peaks (by 24 % and 42 %) if it were not left out
+def test_the_peak_is_the_largest_of_its_samples(truth, duration, rank):
+    """The peak voltage is the largest |u| over the samples t_i = i T / n, i = 0..n (20 per
+    period of the fastest closed-loop oscillation), here computed one sample after the other;
+    with the pluck (rank 1) and a random covariance of rank 2 or 3 (the largest of each
+    actuator's sqrt(sum_j u_j^2) over the covariance's square-root columns), over records whose
+    sample count is no multiple of the blocks the computation groups them in."""
+    _, ss, x0 = truth
+    A, B, C = ss.A, ss.B, ss.C
+    G = np.array([[0.5, 0.1], [-0.05, 0.4]])
+    Ac, U = A - B @ G @ C, -G @ C
+    rng = np.random.default_rng(rank)
+    L = x0[:, None] if rank == 1 else rng.standard_normal((10, rank)) * np.abs(x0)[:, None]
+    volt = actuator_voltage(Ac, U, L @ L.T, duration=duration)
+    fastest = np.max(np.abs(np.linalg.eigvals(Ac).imag))
+    n = int(np.ceil(duration / (2 * np.pi / (20 * fastest))))
+    Phi = scipy.linalg.expm(Ac * (duration / n))
+    x, peak2 = L, np.zeros(2)
+    for _ in range(n + 1):
+        u = U @ x
+        peak2 = np.maximum(peak2, np.sum(u * u, axis=1))
+        x = Phi @ x
+    # the same samples: both products of n factors Phi agree to round-off (~1e-13 measured
+    # against a long-double recurrence; 1e-11 leaves margin)
+    np.testing.assert_allclose(volt.peak, np.sqrt(peak2), rtol=1e-11)
+
+
 def test_weight_for_voltage_meets_the_limit(truth):
     _, ss, x0 = truth
     A, B, C = ss.A, ss.B, ss.C
