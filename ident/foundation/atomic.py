@@ -31,7 +31,6 @@ from types import FrameType
 from typing import IO, Any, Literal
 
 from ident.foundation.errors import InputError
-from ident.foundation.validation import check_choice
 
 __all__ = [
     "LEFTOVERS",
@@ -160,6 +159,10 @@ def atomic_output(
     """
     if mode not in ("wb", "w"):
         raise InputError(f"mode must be one of 'wb', 'w', got {mode!r}")
+    # imported here: ``piezo run`` imports this module (ident.foundation.figures) before
+    # numpy, which validation needs, so that its figure server starts 0.1 s sooner (issue 15)
+    from ident.foundation.validation import check_choice
+
     check_choice(leftovers, "leftovers", LEFTOVERS)
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
