@@ -146,7 +146,11 @@ limit = blas_threads(cli_blas_threads())
 limit.__enter__()
 from ident.foundation.figures import FigureDrawer
 drawer = FigureDrawer(preload=("design.studies.study",))
-t = mark("start the figure server (its module, numpy)", t)
+t = mark("start the figure server (its module)", t)
+# as piezo run: the imports with the garbage collector off, then frozen
+from ident.foundation.collector import imports_uncollected
+uncollected = imports_uncollected()
+uncollected.__enter__()
 import numpy, scipy.linalg
 t = mark("import numpy, scipy.linalg", t)
 import pandas
@@ -157,6 +161,7 @@ import ident.modal.extraction as ex
 import ident.modal.automatic as am
 import design.studies.study as st
 import ident.foundation.figures as ff
+uncollected.__exit__(None, None, None)
 t = mark("import the workflow (project, scipy.optimize, mcap)", t)
 
 def timed(module, name, label):
