@@ -343,16 +343,21 @@ def tradeoff(
     u_rms, u_peak = np.full((*shape, m), np.nan), np.full((*shape, m), np.nan)
     J = np.full(shape, np.nan)
     gains = np.full((*shape, m, r), np.nan)
+    # the filter does not depend on rho: solved (and its modes matched) once, at the first LQG
+    filt: tuple | None = None
     for d, name in enumerate(designs):
         G0 = None
         for k, rh in enumerate(rho_arr):
             if name == "LQG":
                 try:
-                    des = lqg(A, B, C, Q, rh * R, W=W, V=V, X0=X0)
+                    des = lqg(A, B, C, Q, rh * R, W=W, V=V, X0=X0,
+                              estimator=None if filt is None else filt[0])
                 except InputError:  # no stabilizing Riccati solution this cheap: a gap
                     continue
+                if filt is None:
+                    filt = des.estimator, match_modes(A, A - des.estimator_gain @ C)
                 reg = match_modes(A, A - B @ des.regulator_gain)
-                est = match_modes(A, A - des.estimator_gain @ C)
+                est = filt[1]
                 z = np.minimum(reg.zeta, est.zeta)
                 w_ = np.where(reg.zeta <= est.zeta, reg.omega, est.omega)
                 loop = des.closed_loop

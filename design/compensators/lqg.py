@@ -61,6 +61,7 @@ from design.solvers.discretization import discrete_noise, sampled_cost, zoh
 from design.solvers.riccati import RiccatiSolution, continuous_riccati, discrete_riccati
 from ident.foundation.statespace import StateSpace, accepts_system, check_sample_time
 from ident.foundation.validation import (
+    ShapeError,
     as_float_array,
     check_positive_definite,
     check_positive_semidefinite,
@@ -132,6 +133,7 @@ def lqg(
     X0: np.ndarray | None = None,
     zeta_min: Sequence[float] | np.ndarray | None = None,
     zeta_min_estimator: Sequence[float] | np.ndarray | None = None,
+    estimator: RiccatiSolution | None = None,
 ) -> LQGDesign:
     """Continuous-time LQG compensator on the weights ``Q, R`` of Eq. (53).
 
@@ -158,6 +160,12 @@ def lqg(
     zeta_min, zeta_min_estimator : (k,) array_like, optional, keyword-only
         Damping floors of the regulator and estimator modes
         (:func:`design.solvers.riccati.continuous_riccati`).
+    estimator : RiccatiSolution, optional, keyword-only
+        The filter's Riccati solution, for a caller that has it: the ``estimator`` of an
+        earlier design with the same ``A, C, W, V`` and ``zeta_min_estimator`` (the filter
+        does not depend on ``Q, R``: a sweep over ``R`` solves it once, as
+        :func:`design.analysis.tradeoff.tradeoff` does). ``W, V`` are still checked; the
+        solution is used as given (its ``P`` must be ``(n, n)``, its gain ``(r, n)``).
 
     Returns
     -------
@@ -175,7 +183,15 @@ def lqg(
     X0 = np.eye(n) if X0 is None else check_positive_definite(
         as_float_array(X0, "X0", shape=(n, n)), "X0")
     reg = continuous_riccati(A, B, Q, R, zeta_min=zeta_min)
-    est = continuous_riccati(A.T, C.T, W, V, zeta_min=zeta_min_estimator)
+    if estimator is None:
+        est = continuous_riccati(A.T, C.T, W, V, zeta_min=zeta_min_estimator)
+    elif estimator.P.shape != (n, n) or estimator.gain.shape != (r, n):
+        raise ShapeError(f"estimator must be the Riccati solution of a filter of {n} states and "
+                         f"{r} sensors (P {n} x {n}, gain {r} x {n}), got P "
+                         f"{estimator.P.shape[0]} x {estimator.P.shape[1]}, gain "
+                         f"{estimator.gain.shape[0]} x {estimator.gain.shape[1]}")
+    else:
+        est = estimator
     K, L = reg.gain, est.gain.T
     comp = Compensator(A - B @ K - L @ C, L, -K, np.zeros((B.shape[1], r)))
     return LQGDesign(

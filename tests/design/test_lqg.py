@@ -237,6 +237,30 @@ def test_bad_input(kwargs, match):
         lqg(A, B, C, QA, R, **kwargs)
 
 
+def test_a_given_filter_solution_gives_the_design_solved_from_scratch():
+    """The filter depends on A, C, W, V only: reusing one design's estimator for another R
+    (a sweep over R, design.analysis.tradeoff) gives that R's design, bit for bit."""
+    first = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    fresh = lqg(A, B, C, QA, 10 * R, W=W_RATES, V=V_LOW)
+    reused = lqg(A, B, C, QA, 10 * R, W=W_RATES, V=V_LOW, estimator=first.estimator)
+    assert reused.estimator is first.estimator
+    for name in ("regulator_gain", "estimator_gain", "P", "S", "W"):
+        assert np.array_equal(getattr(reused, name), getattr(fresh, name)), name
+    assert np.array_equal(reused.closed_loop.A, fresh.closed_loop.A)
+    assert reused.J_state_feedback == fresh.J_state_feedback
+    assert not np.array_equal(reused.regulator_gain, first.regulator_gain)  # (another R)
+
+
+def test_a_filter_solution_of_another_size_is_refused():
+    # a double integrator with one sensor
+    other = lqg(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
+                np.array([[1.0, 0.0]]), np.eye(2), np.eye(1), W=np.eye(2), V=np.eye(1))
+    with pytest.raises(ValueError, match=r"estimator must be the Riccati solution of a filter of "
+                       r"10 states and 2 sensors \(P 10 x 10, gain 2 x 10\), got P 2 x 2, "
+                       r"gain 1 x 2"):
+        lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW, estimator=other.estimator)
+
+
 def test_bad_dt():
     with pytest.raises(ValueError, match="dt must be a positive number"):
         lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=0.0)
