@@ -4,8 +4,11 @@ drawn in worker processes beside the caller's own work (:class:`FigureDrawer`).
 Every plotting function of the project takes ``ax=None`` and draws on :func:`axes` of it, and
 every figure leaves as PNG through :func:`figure_png`: the bytes, for outputs staged with
 :func:`ident.foundation.atomic.atomic_write_files`, and with ``path`` also written to that
-file atomically. matplotlib is imported here only when a figure is made, so importing a
-plotting module costs nothing for a command that draws nothing.
+file atomically. The PNG file is written here (rows unfiltered, deflated by zlib-ng): a third
+of the encoding time of matplotlib's writer (Pillow, which tries five filters on every row),
+for 0.91 of its bytes and the same pixels (``benchmarks/bench_figures.py``). matplotlib is
+imported here only when a figure is made, so importing a plotting module costs nothing for a
+command that draws nothing.
 
 Figures are :class:`matplotlib.figure.Figure` objects, not pyplot figures: no global state, no
 GUI backend, nothing to close.
@@ -35,7 +38,9 @@ last runs beside the caller's. ``piezo run`` draws its four figures this way and
 trade-off sweep beside the cases, in two workers forked from a server that it starts before it
 imports its numerics (``preload``): the server's imports (matplotlib, pandas, scipy, the
 study's modules) and its warm-up figure run on the core that the command's own imports leave
-idle (issue 15; ``benchmarks/bench_run.py``).
+idle (issue 15; ``benchmarks/bench_run.py``). Each worker freezes the objects it inherits
+(:mod:`ident.foundation.collector`), so that the collections its figures' garbage triggers do
+not walk them.
 """
 
 from __future__ import annotations
