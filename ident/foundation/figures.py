@@ -822,6 +822,8 @@ class FigureDrawer:
                 computing.add(job.worker)
         if self._starter is not None and not terminate:
             self._starter.join()
+        # every worker asked to end (or killed) first, then each waited for: they end together
+        stopping = []
         for k, (proc, conn) in enumerate(self._workers):
             if proc is None:
                 continue
@@ -831,8 +833,10 @@ class FigureDrawer:
                 proc.terminate()
             if k < len(self._feeders):  # the feeder sends it (asks the worker to end), and ends
                 self._queues[k].put(None)
-                if started or not kill:
-                    self._feeders[k].join(timeout=None if kill else 5.0)
+            stopping.append((k, proc, conn, started, kill))
+        for k, proc, conn, started, kill in stopping:
+            if k < len(self._feeders) and (started or not kill):
+                self._feeders[k].join(timeout=None if kill else 5.0)
             if started:
                 proc.join(timeout=None if kill else 5.0)
                 if proc.is_alive():
