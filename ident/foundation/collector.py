@@ -11,15 +11,18 @@ draws (a matplotlib figure is a web of cycles, collected while the next one is d
 0.07 s of the drawing of ``piezo run``'s four figures, and it no longer writes to the pages it
 shares with its parent just to update their collector counts.
 
-Nothing is freed that would have lived: the objects frozen stay alive as they would have
-(imported modules live until the interpreter ends). The cost is that cyclic garbage made while
-the collector is off, if any, is kept until the process ends.
+What freezing costs: every object the collector tracks at that moment is out of its reach for
+good (:func:`gc.unfreeze` undoes it). The live objects stay alive as they would have, but
+cyclic garbage not yet collected then, made in the block or before it, is never freed. Hence
+for blocks that import or build long-lived state only, and :func:`imports_uncollected`
+freezes only when its block imported a module.
 """
 
 from __future__ import annotations
 
 import contextlib
 import gc
+import sys
 from collections.abc import Iterator
 
 __all__ = ["freeze_and_resume", "imports_uncollected", "pause_collection"]
@@ -32,9 +35,9 @@ def pause_collection() -> bool:
     return was_enabled
 
 
-def freeze_and_resume(enable: bool = True) -> None:
-    """Freeze every object now tracked (:func:`gc.freeze`: no later collection visits them),
-    then, with ``enable``, turn the collector on."""
+def freeze_and_resume(*, enable: bool = True) -> None:
+    """Freeze every object now tracked (:func:`gc.freeze`: no later collection visits them);
+    then, with ``enable``, turn the collector on (``enable=False``: leave it as it is)."""
     gc.freeze()
     if enable:
         gc.enable()
@@ -42,11 +45,13 @@ def freeze_and_resume(enable: bool = True) -> None:
 
 @contextlib.contextmanager
 def imports_uncollected() -> Iterator[None]:
-    """No cyclic garbage collection in the block; on leaving it, every object then tracked is
-    frozen and the collector is on again if it was.
+    """No cyclic garbage collection in the block; on leaving it, if the block imported a
+    module, every object then tracked is frozen; the collector is on again if it was.
 
-    For a block that imports modules or builds other long-lived state, not for computations
-    that make garbage: cyclic garbage made in the block is never collected.
+    For a block that imports modules (a command's imports), not for computations that make
+    garbage: cyclic garbage made in the block is never collected. A block that imports
+    nothing new (the modules were loaded by an earlier call in the same process) freezes
+    nothing, so that repeated calls (tests, a notebook) do not keep their garbage.
 
     Examples
     --------
@@ -57,7 +62,11 @@ def imports_uncollected() -> Iterator[None]:
     True
     """
     was_enabled = pause_collection()
+    modules = len(sys.modules)
     try:
         yield
     finally:
-        freeze_and_resume(was_enabled)
+        if len(sys.modules) > modules:
+            gc.freeze()
+        if was_enabled:
+            gc.enable()

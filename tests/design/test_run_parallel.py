@@ -162,9 +162,20 @@ def _collector_state():
 @pytest.mark.parametrize("preload", [None, ("json",)], ids=["forked here", "fork server"])
 def test_a_worker_collects_garbage_and_has_frozen_what_it_inherited(preload):
     """A worker freezes what it inherited (ident.foundation.collector) and collects its own
-    garbage: with the collector off a long sweep in it would keep all its cycles."""
-    with FigureDrawer(processes=1, preload=preload) as drawer:
-        enabled, frozen = drawer.call(_collector_state).result()
+    garbage: with the collector off a long sweep in it would keep all its cycles. This
+    process is made to fork with its collector off and nothing frozen, so that a worker that
+    did neither would fail (another test's piezo run may have frozen this process)."""
+    import gc
+
+    was_enabled = gc.isenabled()
+    gc.unfreeze()
+    gc.disable()
+    try:
+        with FigureDrawer(processes=1, preload=preload) as drawer:
+            enabled, frozen = drawer.call(_collector_state).result()
+    finally:
+        if was_enabled:
+            gc.enable()
     assert enabled
     assert frozen > 10_000  # matplotlib and numpy alone leave more than that
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import gc
 import itertools
+import sys
+import types
 
 import pytest
 
@@ -23,19 +25,41 @@ def _collector_as_found():
         gc.disable()
 
 
+def _build(name: str) -> list[list]:
+    """Tracked containers with cycles among them, as a module's import makes, and a module
+    (a new entry of sys.modules)."""
+    built: list[list] = [[] for _ in range(1000)]
+    for a, b in itertools.pairwise(built):
+        a.append(b)
+    built[-1].append(built[0])
+    sys.modules[name] = types.ModuleType(name)
+    return built
+
+
 def test_the_block_runs_uncollected_and_what_it_built_is_frozen():
     gc.enable()
     gc.unfreeze()
-    with imports_uncollected():
-        assert not gc.isenabled()
-        built = [[] for _ in range(1000)]  # tracked containers, as a module's import makes
-        for a, b in itertools.pairwise(built):
-            a.append(b)  # and cycles among some of them
-        built[-1].append(built[0])
+    try:
+        with imports_uncollected():
+            assert not gc.isenabled()
+            built = _build("_piezo_test_module")
+    finally:
+        del sys.modules["_piezo_test_module"]
     assert gc.isenabled()
     assert gc.get_freeze_count() >= len(built)
     collectable = {id(x) for x in gc.get_objects()}  # the frozen ones are not among them
     assert not any(id(x) in collectable for x in built)
+
+
+def test_a_block_that_imports_nothing_freezes_nothing():
+    """A second call in the same process (the modules loaded already) keeps no garbage."""
+    gc.enable()
+    gc.unfreeze()
+    with imports_uncollected():
+        built = [[] for _ in range(1000)]
+    assert gc.get_freeze_count() == 0
+    collectable = {id(x) for x in gc.get_objects()}
+    assert all(id(x) in collectable for x in built[:10])
 
 
 def test_a_collector_that_was_off_stays_off_and_an_error_still_restores():
