@@ -59,6 +59,7 @@ import numpy as np
 from design.compensators.compensator import ClosedLoop, Compensator, closed_loop
 from design.solvers.discretization import discrete_noise, sampled_cost, zoh
 from design.solvers.riccati import RiccatiSolution, continuous_riccati, discrete_riccati
+from ident.foundation.errors import InputError
 from ident.foundation.statespace import StateSpace, accepts_system, check_sample_time
 from ident.foundation.validation import (
     ShapeError,
@@ -162,10 +163,11 @@ def lqg(
         (:func:`design.solvers.riccati.continuous_riccati`).
     estimator : RiccatiSolution, optional, keyword-only
         The filter's Riccati solution, for a caller that has it: the ``estimator`` of an
-        earlier design with the same ``A, C, W, V`` and ``zeta_min_estimator`` (the filter
-        does not depend on ``Q, R``: a sweep over ``R`` solves it once, as
-        :func:`design.analysis.tradeoff.tradeoff` does). ``W, V`` are still checked; the
-        solution is used as given (its ``P`` must be ``(n, n)``, its gain ``(r, n)``).
+        earlier design on the same ``A, C`` with the same ``W, V`` and no estimator damping
+        floor (the filter does not depend on ``Q, R``: a sweep over ``R`` solves it once, as
+        :func:`design.analysis.tradeoff.tradeoff` does). It is checked against ``W`` and
+        ``V`` (its weight is ``W``, its gain ``V^-1 C S``), not solved again; it excludes
+        ``zeta_min_estimator``.
 
     Returns
     -------
@@ -182,16 +184,11 @@ def lqg(
     W, V = _noise(W, V, n, r)
     X0 = np.eye(n) if X0 is None else check_positive_definite(
         as_float_array(X0, "X0", shape=(n, n)), "X0")
+    if estimator is not None:
+        _check_estimator(estimator, C, W, V, zeta_min_estimator)
     reg = continuous_riccati(A, B, Q, R, zeta_min=zeta_min)
-    if estimator is None:
-        est = continuous_riccati(A.T, C.T, W, V, zeta_min=zeta_min_estimator)
-    elif estimator.P.shape != (n, n) or estimator.gain.shape != (r, n):
-        raise ShapeError(f"estimator must be the Riccati solution of a filter of {n} states and "
-                         f"{r} sensors (P {n} x {n}, gain {r} x {n}), got P "
-                         f"{estimator.P.shape[0]} x {estimator.P.shape[1]}, gain "
-                         f"{estimator.gain.shape[0]} x {estimator.gain.shape[1]}")
-    else:
-        est = estimator
+    est = (continuous_riccati(A.T, C.T, W, V, zeta_min=zeta_min_estimator)
+           if estimator is None else estimator)
     K, L = reg.gain, est.gain.T
     comp = Compensator(A - B @ K - L @ C, L, -K, np.zeros((B.shape[1], r)))
     return LQGDesign(
@@ -199,6 +196,30 @@ def lqg(
         W=est.Q, V=V, regulator=reg, estimator=est, compensator=comp,
         closed_loop=closed_loop(sys, comp), J_state_feedback=float(np.sum(reg.P * X0)),
     )
+
+
+def _check_estimator(est: Any, C: np.ndarray, W: np.ndarray, V: np.ndarray,
+                     zeta_min_estimator: Any) -> None:
+    """``est`` is the filter Riccati solution of ``(A^T, C^T, W, V)`` (see :func:`lqg`)."""
+    n, r = W.shape[0], C.shape[0]
+    if not isinstance(est, RiccatiSolution):
+        raise InputError(f"estimator must be a RiccatiSolution (an LQGDesign's .estimator), "
+                         f"got {type(est).__name__}")
+    if zeta_min_estimator is not None:
+        raise InputError("give zeta_min_estimator or estimator, not both (the estimator given "
+                         "is used as it is)")
+    if est.P.shape != (n, n) or est.gain.shape != (r, n):
+        raise ShapeError(f"estimator must be the Riccati solution of a filter of {n} states and "
+                         f"{r} sensors (P {n} x {n}, gain {r} x {n}), got P "
+                         f"{est.P.shape[0]} x {est.P.shape[1]}, gain "
+                         f"{est.gain.shape[0]} x {est.gain.shape[1]}")
+    if np.any(est.floor_weights) or not np.array_equal(est.Q, W):
+        raise InputError("estimator was solved for another process noise W (or with a damping "
+                         "floor): solve it for this W")
+    # its gain is V^-1 C S (the dual of K = R^-1 B^T P); the same to round-off for this V
+    gain = np.linalg.solve(V, C @ est.P)
+    if np.max(np.abs(gain - est.gain)) > 1e-6 * max(float(np.max(np.abs(est.gain))), 1e-300):
+        raise InputError("estimator was solved for another sensor noise V: solve it for this V")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -261,6 +261,25 @@ def test_a_filter_solution_of_another_size_is_refused():
         lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW, estimator=other.estimator)
 
 
+@pytest.mark.parametrize(("change", "match"), [
+    ({"W": 2 * W_RATES}, "estimator was solved for another process noise W"),
+    ({"V": 2 * V_LOW}, "estimator was solved for another sensor noise V"),
+    ({"zeta_min_estimator": [0.1] * 5}, "give zeta_min_estimator or estimator, not both"),
+    ({"estimator": "regulator"}, "estimator was solved for another process noise W"),
+    ({"estimator": "design"}, "estimator must be a RiccatiSolution .an LQGDesign's .estimator., "
+                              "got LQGDesign"),
+])
+def test_a_filter_solution_for_other_weights_is_refused(change, match):
+    first = lqg(A, B, C, QA, R, W=W_RATES, V=V_LOW)
+    kwargs = {"W": W_RATES, "V": V_LOW, "estimator": first.estimator}
+    kwargs.update(change)
+    which = kwargs["estimator"]
+    if isinstance(which, str):  # m = r here: the regulator's has the filter's shapes
+        kwargs["estimator"] = first.regulator if which == "regulator" else first
+    with pytest.raises(ValueError, match=match):
+        lqg(A, B, C, QA, 10 * R, **kwargs)
+
+
 def test_bad_dt():
     with pytest.raises(ValueError, match="dt must be a positive number"):
         lqg_discrete(A, B, C, QA, R, W=W_RATES, V=V_LOW, dt=0.0)
