@@ -142,6 +142,8 @@ LIGHT = {
     "design.studies.workflow": ("scipy.signal", "scipy.stats", "matplotlib", "filterpy",
                                 "dask", "distributed", "pyuff"),
     "ident.virtual_test": ("scipy.signal", "scipy.stats", "matplotlib", "dask"),
+    # piezo run makes its figure drawer before numpy loads, so that its server starts at once
+    "ident.foundation.figures": ("numpy", "matplotlib", "PIL", "pandas", "scipy"),
 }
 
 

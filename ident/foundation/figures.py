@@ -372,13 +372,13 @@ def figure_png(
 
 
 # The PNG files are written here, not by Pillow (matplotlib's writer): Pillow chooses a filter
-# for every row by trying all five (libpng's heuristic) and deflates with the stock zlib, which
-# took 117 ms of piezo run's four figures. Rows unfiltered and deflated by zlib-ng at level 2
-# take 46 ms and make files 0.91 times the size: a figure's rows are long runs of one colour,
-# which deflate finds unfiltered, and the differences of a filter break them up.
+# for every row by trying all five (libpng's heuristic), which took most of its 0.15 s for
+# piezo run's four figures. Rows left unfiltered and deflated at level 2 take a third of that
+# and make files 0.91 times the size (benchmarks/bench_figures.py): a figure's rows are long
+# runs of one colour, which deflate finds as they are, and a filter's differences break up.
 _PNG_LEVEL = 2
 
-try:  # the same deflate format, about 2.5 times faster on these images (issue 15)
+try:  # the same deflate format, about twice the stdlib's speed on these rows (issue 15)
     from zlib_ng import zlib_ng as _deflate
 except ImportError:  # pragma: no cover - depends on the environment
     import zlib as _deflate  # type: ignore[no-redef]

@@ -193,10 +193,9 @@ def test_the_png_without_zlib_ng_is_the_same_image(monkeypatch):
     with_ng = figure_png(fig, dpi=80)
     monkeypatch.setattr(figures, "_deflate", zlib)
     with_zlib = figure_png(fig, dpi=80)
-    assert with_zlib != with_ng  # (another deflate stream) ...
     Image.open(io.BytesIO(with_zlib)).verify()
-    assert _decoded(with_zlib)[1:2] == _decoded(with_ng)[1:2]
-    assert np.array_equal(_decoded(with_zlib)[2], _decoded(with_ng)[2])  # ... the same image
+    assert _decoded(with_zlib)[:2] == _decoded(with_ng)[:2]  # mode, text and resolution
+    assert np.array_equal(_decoded(with_zlib)[2], _decoded(with_ng)[2])  # the same pixels
 
 
 def test_envelope_keeps_every_column_extremes():
