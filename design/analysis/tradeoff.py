@@ -158,7 +158,7 @@ def _peak(A_cl: np.ndarray, U: np.ndarray, X0: np.ndarray, duration: float,
     # the samples 0..steps as (block b, sample i in it), t = (b B + i) dt: the state's square
     # root is propagated from block to block, the B samples within a block are the stacked
     # U Phi^i applied to all blocks' states at once (one product); B ~ sqrt(samples). Both
-    # sequences are built by doubling (log2 B products each, not B: 0.07 s of the 0.3 s
+    # sequences are built by doubling (about 2 log2 B products each, not B: 0.07 s of the 0.3 s
     # trade-off sweep of piezo run went to the Python loop of 450 small products per call)
     n_samples = steps + 1
     B = max(1, math.isqrt(n_samples))
@@ -179,14 +179,15 @@ def _doubled(X: np.ndarray, P: np.ndarray, count: int, *, rows: bool) -> np.ndar
     """``[X; X P; ..; X P^(count-1)]`` stacked by rows (``rows``), or
     ``[X, P X, .., P^(count-1) X]`` by columns, each doubling the ones so far with one
     product by the next power ``P^(2^j)``."""
-    out, power = X, P
-    while (out.shape[0] if rows else out.shape[1]) < count * (X.shape[0] if rows else
-                                                               X.shape[1]):
+    out, power, have = X, P, 1
+    while have < count:
         if rows:
             out = np.concatenate([out, out @ power])
         else:
             out = np.concatenate([out, power @ out], axis=1)
-        power = power @ power
+        have *= 2
+        if have < count:  # (the last power is not needed)
+            power = power @ power
     return out[: count * X.shape[0]] if rows else out[:, : count * X.shape[1]]
 
 

@@ -102,8 +102,9 @@ def test_the_peak_is_the_largest_of_its_samples(truth, duration, rank):
     """The peak voltage is the largest |u| over the samples t_i = i T / n, i = 0..n (20 per
     period of the fastest closed-loop oscillation), here computed one sample after the other;
     with the pluck (rank 1) and a random covariance of rank 2 or 3 (the largest of each
-    actuator's sqrt(sum_j u_j^2) over the covariance's square-root columns), over records whose
-    sample count is no multiple of the blocks the computation groups them in."""
+    actuator's sqrt(sum_j u_j^2) over the covariance's square-root columns), over records of
+    several lengths; in the last, the computation's last block of samples reaches past the
+    record's end, by a sample that would raise the peaks."""
     _, ss, x0 = truth
     A, B, C = ss.A, ss.B, ss.C
     G = np.array([[0.5, 0.1], [-0.05, 0.4]])
