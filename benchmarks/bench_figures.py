@@ -11,7 +11,8 @@ interleaved ``--runs`` times so that a busy machine slows both alike:
   wrote before: Pillow tries all five PNG filters on every row, then deflates with zlib);
 - ``draw, collector frozen``: as ``draw`` after :func:`gc.freeze` (what a figure worker does
   with what it inherited): the collections that the figures' garbage triggers then skip the
-  long-lived objects of numpy, scipy, pandas and matplotlib.
+  long-lived objects of numpy, scipy, pandas and matplotlib. The two drawings take turns, each
+  after a full collection.
 
 Printed: medians and minima of the four figures' total per setting, the ratios to the
 baselines (Pillow, collector on) and the file sizes. The decoded pixels of both encoders are
@@ -79,13 +80,16 @@ def main() -> None:
     times: dict[str, list[float]] = {k: [] for k in (
         "draw", "draw, collector frozen", "encode, Pillow", "encode, project")}
     sizes: dict[str, int] = {}
-    for _ in range(args.runs):
-        t, buffers = _drawn(study)
-        times["draw"].append(t)
-        gc.freeze()
-        t, _ = _drawn(study)
-        gc.unfreeze()
-        times["draw, collector frozen"].append(t)
+    for run in range(args.runs):
+        # the two drawings in turns, each after a full collection (no garbage of the other)
+        for frozen in ((False, True) if run % 2 == 0 else (True, False)):
+            gc.collect()
+            if frozen:
+                gc.freeze()
+            t, buffers = _drawn(study)
+            if frozen:
+                gc.unfreeze()
+            times["draw, collector frozen" if frozen else "draw"].append(t)
         for name, encode in (("encode, Pillow", _pillow),
                              ("encode, project", lambda b: _encode_png(b, 150))):
             start = time.perf_counter()
