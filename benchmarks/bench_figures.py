@@ -1,5 +1,6 @@
 """Benchmark: drawing and encoding ``piezo run``'s four figures, the project's PNG writer
-against Pillow's (matplotlib's ``savefig`` writer), and the collector's share of the drawing.
+against Pillow's (matplotlib's ``savefig`` writer), and a worker's drawing with what it
+inherited frozen or not.
 
 The study is the shipped workflow's (identified model, default design file). In one process,
 interleaved ``--runs`` times so that a busy machine slows both alike:
@@ -8,11 +9,12 @@ interleaved ``--runs`` times so that a busy machine slows both alike:
 - ``encode, project``: :func:`ident.foundation.figures._encode_png` of the rendered buffers
   (rows unfiltered, deflated by zlib-ng at level 2);
 - ``encode, Pillow``: the same buffers as RGB through Pillow at level 3 (what the project
-  wrote before: Pillow tries all five PNG filters on every row, then deflates with zlib);
-- ``draw, collector frozen``: as ``draw`` after :func:`gc.freeze` (what a figure worker does
-  with what it inherited): the collections that the figures' garbage triggers then skip the
-  long-lived objects of numpy, scipy, pandas and matplotlib. The two drawings take turns, each
-  after a full collection.
+  wrote before: Pillow tries all five PNG filters on every row, then deflates);
+- ``worker, collector on`` and ``worker, frozen``: each in a fresh interpreter that imports
+  what a figure worker has (the fork server's preload), reads the study and draws the four
+  figures once, as a worker does, with or without :func:`gc.freeze` of what it imported
+  first (what ``figures._serve`` does): the collections that the figures' garbage triggers
+  then skip the long-lived objects of numpy, scipy, pandas and matplotlib.
 
 Printed: medians and minima of the four figures' total per setting, the ratios to the
 baselines (Pillow, collector on) and the file sizes. The decoded pixels of both encoders are
@@ -26,7 +28,12 @@ from __future__ import annotations
 import argparse
 import gc
 import io
+import os
+import pickle
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -59,6 +66,30 @@ def _drawn(study) -> tuple[float, list[np.ndarray]]:
     return time.perf_counter() - start, buffers
 
 
+_WORKER = """
+import pickle, sys, time, gc
+import ident.foundation.warm_figures, design.studies.study
+from design.studies.study import study_figures
+from ident.foundation.figures import figure_png
+if sys.argv[2] == "frozen":
+    gc.freeze()
+with open(sys.argv[1], "rb") as f:
+    study = pickle.load(f)
+start = time.perf_counter()
+for fig in study_figures(study).values():
+    figure_png(fig)
+print(time.perf_counter() - start)
+"""
+
+
+def _worker_like(study_file: Path, setting: str) -> float:
+    """The four figures drawn once in a fresh interpreter with a worker's imports."""
+    proc = subprocess.run([sys.executable, "-c", _WORKER, str(study_file), setting],
+                          check=True, capture_output=True, text=True, cwd=REPO,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+    return float(proc.stdout.split()[-1])
+
+
 def _pillow(rgba: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -78,18 +109,20 @@ def main() -> None:
     study = _study()
     _drawn(study)  # warm: fonts, caches
     times: dict[str, list[float]] = {k: [] for k in (
-        "draw", "draw, collector frozen", "encode, Pillow", "encode, project")}
+        "draw", "worker, collector on", "worker, frozen", "encode, Pillow",
+        "encode, project")}
     sizes: dict[str, int] = {}
-    for run in range(args.runs):
-        # the two drawings in turns, each after a full collection (no garbage of the other)
-        for frozen in ((False, True) if run % 2 == 0 else (True, False)):
-            gc.collect()
-            if frozen:
-                gc.freeze()
-            t, buffers = _drawn(study)
-            if frozen:
-                gc.unfreeze()
-            times["draw, collector frozen" if frozen else "draw"].append(t)
+    with tempfile.TemporaryDirectory() as tmp:
+        study_file = Path(tmp) / "study.pkl"
+        study_file.write_bytes(pickle.dumps(study))
+        for run in range(args.runs):
+            for setting in (("on", "frozen") if run % 2 == 0 else ("frozen", "on")):
+                times[f"worker, {'frozen' if setting == 'frozen' else 'collector on'}"].append(
+                    _worker_like(study_file, setting))
+    for _ in range(args.runs):
+        gc.collect()
+        t, buffers = _drawn(study)
+        times["draw"].append(t)
         for name, encode in (("encode, Pillow", _pillow),
                              ("encode, project", lambda b: _encode_png(b, 150))):
             start = time.perf_counter()
@@ -100,12 +133,14 @@ def main() -> None:
                 decoded = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
                 if not np.array_equal(decoded, rgba[..., :3]):
                     raise SystemExit(f"{name}: the decoded pixels differ from the rendered ones")
-    baseline = {"draw": "draw", "draw, collector frozen": "draw",
+    baseline = {"draw": "draw", "worker, collector on": "worker, collector on",
+                "worker, frozen": "worker, collector on",
                 "encode, Pillow": "encode, Pillow", "encode, project": "encode, Pillow"}
     rows = [{"setting": k, "median [s]": statistics.median(v), "min [s]": min(v),
              "median / baseline": statistics.median(v) / statistics.median(times[baseline[k]]),
              "bytes": sizes.get(k, "")} for k, v in times.items()]
-    print(f"\nthe four figures of piezo run, {args.runs} interleaved runs (one process)")
+    print(f"\nthe four figures of piezo run, {args.runs} runs (the worker rows interleaved, each "
+          "in a fresh interpreter)")
     print(pd.DataFrame(rows).to_markdown(index=False, floatfmt=".3f"))
 
 
