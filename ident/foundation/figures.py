@@ -132,6 +132,23 @@ def envelope(x: Any, y: Any, *, columns: int = DISPLAY_COLUMNS) -> tuple[Any, An
     return x[idx], y[idx]
 
 
+@functools.cache
+def _wrapping(kind: type) -> Any:
+    """A subclass of matplotlib's ``Locator`` or ``Formatter`` (``kind``) that wraps another
+    of its kind, ``base``, and gives it the axis it is set on; :func:`minor_ticks_in_view` and
+    :func:`plain_log_labels` derive theirs from it."""
+
+    class Wrapping(kind):  # type: ignore[valid-type, misc]
+        def __init__(self, base: Any) -> None:
+            self.base = base
+
+        def set_axis(self, axis: Any) -> None:
+            super().set_axis(axis)
+            self.base.set_axis(axis)
+
+    return Wrapping
+
+
 def minor_ticks_in_view(ax: Axes) -> None:
     """Make the minor ticks of ``ax``'s log axes only those inside the view.
 
@@ -142,14 +159,7 @@ def minor_ticks_in_view(ax: Axes) -> None:
     """
     from matplotlib.ticker import Locator
 
-    class InView(Locator):
-        def __init__(self, base: Any) -> None:
-            self.base = base
-
-        def set_axis(self, axis: Any) -> None:
-            super().set_axis(axis)
-            self.base.set_axis(axis)
-
+    class InView(_wrapping(Locator)):  # type: ignore[misc]
         def __call__(self) -> Any:
             import numpy as np
 
@@ -194,14 +204,7 @@ def _plain_log_formatter() -> Any:
     wraps an axis' own formatter and rewrites its math-text labels."""
     from matplotlib.ticker import Formatter
 
-    class PlainLog(Formatter):
-        def __init__(self, base: Any) -> None:
-            self.base = base
-
-        def set_axis(self, axis: Any) -> None:
-            super().set_axis(axis)
-            self.base.set_axis(axis)
-
+    class PlainLog(_wrapping(Formatter)):  # type: ignore[misc]
         def set_locs(self, locs: Any) -> None:
             super().set_locs(locs)
             self.base.set_locs(locs)  # a log formatter picks the labelled minor ticks here
@@ -951,7 +954,6 @@ _SHARED_BYTES = 1 << 20
 def _pickle_task(task: Any) -> tuple[bytes, list[memoryview]]:
     """``task`` pickled (protocol 5), and its large arrays' data (out-of-band buffers, not
     copied) when they add up to :data:`_SHARED_BYTES` or more and shared memory exists."""
-    import pickle
 
     buffers: list[pickle.PickleBuffer] = []
     head = pickle.dumps(task, protocol=5, buffer_callback=buffers.append)
@@ -991,7 +993,6 @@ def _receive_task(conn: Any, message: Any) -> Any:
     """The task of ``message`` (from :func:`_send_task`), its large arrays read-only views of
     the shared memory."""
     import mmap
-    import pickle
 
     if message[0] == "inline":
         return pickle.loads(message[1])
@@ -1093,7 +1094,6 @@ def _warning_records(caught: list[warnings.WarningMessage]) -> list[tuple]:
 
 def _picklable(exc: Exception) -> Exception:
     """``exc`` if it survives pickling, else a RuntimeError with its type, text and traceback."""
-    import pickle
 
     try:
         pickle.loads(pickle.dumps(exc))
