@@ -1,7 +1,7 @@
 """Benchmark: ``piezo run`` on the shipped data, idle and beside two busy processes.
 
 ``piezo run data/recording/paper_beam_test.mcap --beam data/beam/paper_beam.toml --fmin 10
---fmax 3900 --out TMP``, each run in a fresh interpreter, in five settings interleaved
+--fmax 3900 --out TMP``, each run in a fresh interpreter, in six settings interleaved
 ``--runs`` times, so that whatever else the machine does slows each alike:
 
 - ``one thread``: ``OPENBLAS_NUM_THREADS=1`` (the reference of the ratios);
