@@ -954,7 +954,6 @@ _SHARED_BYTES = 1 << 20
 def _pickle_task(task: Any) -> tuple[bytes, list[memoryview]]:
     """``task`` pickled (protocol 5), and its large arrays' data (out-of-band buffers, not
     copied) when they add up to :data:`_SHARED_BYTES` or more and shared memory exists."""
-
     buffers: list[pickle.PickleBuffer] = []
     head = pickle.dumps(task, protocol=5, buffer_callback=buffers.append)
     raws = [b.raw() for b in buffers]
@@ -1094,7 +1093,6 @@ def _warning_records(caught: list[warnings.WarningMessage]) -> list[tuple]:
 
 def _picklable(exc: Exception) -> Exception:
     """``exc`` if it survives pickling, else a RuntimeError with its type, text and traceback."""
-
     try:
         pickle.loads(pickle.dumps(exc))
         return exc
