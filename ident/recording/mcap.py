@@ -91,7 +91,9 @@ class _RunningCrc:
     the queued work. :meth:`add_message` also appends the CRC-32 of the message's data to a
     list (the time blocks' own checks); the chunk's CRC is then combined from it
     (``crc32_combine``: one pass over the data) where zlib-ng provides that. :meth:`cut` ends a
-    chunk without waiting: its future gives the chunk's CRC once the worker gets there.
+    chunk without waiting: its future gives the chunk's CRC once the worker gets there; a
+    message that ends its chunk ends it in its own task (``cut=True``), one hand-over to the
+    worker less.
     """
 
     def __init__(self) -> None:
@@ -99,12 +101,14 @@ class _RunningCrc:
         self._pending: list[Future] = []
         self.value = 0
 
-    def _update(self, pieces) -> None:
+    def _update(self, pieces, cut: bool = False) -> int | None:
         for piece in pieces:
             self.value = _crc32(piece, self.value)
+        return self._take() if cut else None
 
     def _update_message(self, head, data, crcs: list[int],
-                        check: Callable[[memoryview, int], None] | None, piece: int) -> None:
+                        check: Callable[[memoryview, int], None] | None, piece: int,
+                        cut: bool = False) -> int | None:
         value = _crc32(head, self.value)
         if check is None:
             own = _crc32(data)
@@ -121,13 +125,17 @@ class _RunningCrc:
         combine = _crc32_combine
         # CRC(head + data) from CRC(head) and CRC(data) without a second pass over the data
         self.value = combine(value, own, len(data)) if combine else _crc32(data, value)
+        return self._take() if cut else None
 
     def _take(self) -> int:
         value, self.value = self.value, 0
         return value
 
-    def add(self, *pieces) -> None:
-        self._pending.append(self._pool.submit(self._update, pieces))
+    def add(self, *pieces, cut: bool = False) -> Future[int | None]:
+        """Queue ``pieces``; with ``cut``, then the end of the chunk (as :meth:`cut`)."""
+        fut = self._pool.submit(self._update, pieces, cut)
+        self._pending.append(fut)
+        return fut
 
     def cut(self) -> Future[int]:
         """Queue the end of a chunk: the future's result is the CRC-32 of what was added since
@@ -138,15 +146,17 @@ class _RunningCrc:
 
     def add_message(self, head, data, crcs: list[int],
                     check: Callable[[memoryview, int], None] | None = None,
-                    piece: int = 0) -> None:
+                    piece: int = 0, *, cut: bool = False) -> Future[int | None]:
         """Queue a message record, appending the CRC-32 of ``data`` to ``crcs``.
 
         With ``check``, ``check(part, offset)`` runs first on each ``piece`` bytes of ``data``
         (``part`` starting at byte ``offset``) just before that part is checksummed; its
-        exception comes out of :meth:`wait`.
+        exception comes out of :meth:`wait`. With ``cut``, the chunk ends after the message:
+        the future's result is then its CRC (as :meth:`cut`'s).
         """
-        self._pending.append(self._pool.submit(self._update_message, head, data, crcs, check,
-                                               piece))
+        fut = self._pool.submit(self._update_message, head, data, crcs, check, piece, cut)
+        self._pending.append(fut)
+        return fut
 
     def run(self, fn: Callable[..., None], *args: Any) -> None:
         """Queue ``fn(*args)`` behind the checksums (its exception comes out of wait)."""
@@ -390,10 +400,13 @@ class McapFileWriter:
         head = _MESSAGE_HEADER.pack(Opcode.MESSAGE, 2 + 4 + 8 + 8 + n, channel_id, sequence,
                                     log_time, log_time)
         c["index"].setdefault(channel_id, []).append((log_time, c["size"]))
+        # a message that fills the chunk ends it in the same task of the worker (the usual case
+        # of time blocks, each about a chunk's size: one hand-over per block, not two)
+        full = c["size"] + len(head) + n >= self._chunk_size
         if crcs is None:
-            self._crc.add(head, data)
+            crc = self._crc.add(head, data, cut=full)
         else:
-            self._crc.add_message(head, data, crcs, check, piece)
+            crc = self._crc.add_message(head, data, crcs, check, piece, cut=full)
         self._put(head)
         self._put(data)
         c["size"] += len(head) + n
@@ -406,13 +419,14 @@ class McapFileWriter:
         s.message_end_time = max(s.message_end_time, log_time)
         s.message_count += 1
         s.channel_message_counts[channel_id] = s.channel_message_counts.get(channel_id, 0) + 1
-        if c["size"] >= self._chunk_size:
-            self._close_chunk()
+        if full:
+            self._close_chunk(crc)
 
-    def _close_chunk(self) -> None:
+    def _close_chunk(self, crc: Future[Any] | None = None) -> None:
         """End the open chunk: its message indexes and chunk index now; its header (which
         holds its CRC) once the worker has computed that, so the CRC of its last block overlaps
-        the write of the next one (:meth:`_patch_headers`)."""
+        the write of the next one (:meth:`_patch_headers`). ``crc``: the future of the chunk's
+        CRC when its last message's task already ends it (else a cut is queued here)."""
         c = self._chunk
         if c is None:
             return
@@ -420,7 +434,7 @@ class McapFileWriter:
         end = self._pos
         self._unpatched.append((c["start"], (
             Opcode.CHUNK, _CHUNK_HEADER.size - 9 + c["size"], c["t0"], c["t1"], c["size"],
-        ), self._crc.cut()))
+        ), self._crc.cut() if crc is None else crc))
         self._patch_headers(wait=len(self._unpatched) > 2)
         index_start = end
         offsets = {}
@@ -440,6 +454,13 @@ class McapFileWriter:
         until then a chunk's header is the placeholder (zeros) that repair recognises."""
         if not any(wait or f.done() for _, _, f in self._unpatched):
             return
+        # written in place with pwrite: no seek there and back, each of which flushes the file's
+        # buffer (three system calls a chunk, 0.01 s of the writer's 0.2 s on 500 MB); the
+        # placeholders flushed to the file first; the file's own position stays at its end
+        fd = None
+        if hasattr(os, "pwrite"):  # (not on Windows)
+            self._fh.flush()
+            fd = self._fh.fileno()
         keep = []
         for start, fields, fut in self._unpatched:
             if not (wait or fut.done()):
@@ -450,10 +471,15 @@ class McapFileWriter:
             except BaseException as exc:
                 self._fail(exc)
                 raise
-            self._fh.seek(start)
-            self._fh.write(_CHUNK_HEADER.pack(*fields, crc, 0, fields[4]))
+            header = _CHUNK_HEADER.pack(*fields, crc, 0, fields[4])
+            if fd is None:
+                self._fh.seek(start)
+                self._fh.write(header)
+            elif os.pwrite(fd, header, start) != len(header):
+                raise OSError(f"short write of a chunk header in {self.path}")
         self._unpatched = keep
-        self._fh.seek(self._pos)
+        if fd is None:
+            self._fh.seek(self._pos)
 
     def _finish(self) -> None:
         self._close_chunk()
