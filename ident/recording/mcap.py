@@ -16,10 +16,10 @@ CRC-32 is ``_crc32`` of this module, looked up when called (a benchmark swaps it
 ``_crc32_combine`` for None).
 
 Why not the mcap library's ``Writer``: writing the same records of the profile, it reaches
-0.5-0.7 of this writer's throughput (benchmarks/bench_recording.py, 500 MB); it buffers each
-chunk in memory and closes it only past ``chunk_size`` (a damaged chunk then loses up to one
-more message), cannot stream an attachment, and leaves no placeholder header by which repair
-recognises a chunk cut mid-write.
+0.4-0.55 of this writer's throughput (benchmarks/bench_recording.py, 500 MB, with and without
+fsync); it buffers each chunk in memory and closes it only past ``chunk_size`` (a damaged
+chunk then loses up to one more message), cannot stream an attachment, and leaves no
+placeholder header by which repair recognises a chunk cut mid-write.
 
 References
 ----------
