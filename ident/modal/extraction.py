@@ -485,14 +485,24 @@ def _band(frf: FRFData, fmin: float | None, fmax: float | None) -> tuple[FRFData
 
 
 def _lscf_lag_sums(omega: np.ndarray, H: np.ndarray, dt: float, n_max: int):
-    """Sums over the lines of exp(j w dt d) (times H, or H^H H) for lags d = -n_max..n_max."""
-    lags = np.arange(-n_max, n_max + 1)
-    E = np.exp(1j * np.outer(lags, omega * dt))  # (2n+1, n_f)
-    r = E.sum(axis=1)  # (2n+1,)
+    """Sums over the lines of exp(j w dt d) (times H, or H^H H) for lags d = -n_max..n_max.
+
+    Only the lags d >= 0 are evaluated: exp(-j w dt d) is the conjugate of exp(j w dt d), so
+    sum_k exp(-j w_k dt d) X_k = conj(sum_k exp(j w_k dt d) conj(X_k)). That halves the
+    exponentials (most of this function's time) and the size of the largest array.
+    """
     n_f, l, m = H.shape
-    s = (E @ H.reshape(n_f, l * m)).reshape(-1, l, m)  # (2n+1, l, m)
+    E = np.exp(1j * np.outer(np.arange(n_max + 1), omega * dt))  # (n+1, n_f): lags 0..n
+    Hm = H.reshape(n_f, l * m)
     HH = (H.conj()[:, :, :, None] * H[:, :, None, :]).reshape(n_f, l * m * m)
-    t = (E @ HH).reshape(-1, l, m, m)  # (2n+1, l, m, m)
+    X = np.concatenate([Hm, HH], axis=1)
+    pos = E @ X  # lags 0..n
+    neg = (E[:0:-1] @ X.conj()).conj()  # lags -n..-1 (in that order)
+    both = np.concatenate([neg, pos])  # (2n+1, l m + l m m)
+    r_pos = E.sum(axis=1)
+    r = np.concatenate([r_pos[:0:-1].conj(), r_pos])  # (2n+1,)
+    s = both[:, : l * m].reshape(-1, l, m)  # (2n+1, l, m)
+    t = both[:, l * m:].reshape(-1, l, m, m)  # (2n+1, l, m, m)
     return r, s, t
 
 
