@@ -361,11 +361,8 @@ def tradeoff(
                 est = filt[1]
                 z = np.minimum(reg.zeta, est.zeta)
                 w_ = np.where(reg.zeta <= est.zeta, reg.omega, est.omega)
-                loop = des.closed_loop
-                N = loop.A.shape[0]
-                Xe = np.zeros((N, N))
-                Xe[:n, :n] = excitation
-                volt = actuator_voltage(loop.A, loop.output, Xe, duration=duration)
+                volt = _lqg_voltage(A, B, C, des.regulator_gain, des.estimator_gain, excitation,
+                                    duration=duration)
                 J[d, k] = des.J_state_feedback
             else:
                 res = _static(ss, Q, rh * R, X0, _STRUCTURES[name], G0)
@@ -385,6 +382,25 @@ def tradeoff(
                     zeta_open=open_.zeta_ref, zeta=zeta, omega=omega, u_rms=u_rms,
                     u_peak=u_peak, J=J, G=gains, duration=float(duration),
                     zeros=_nearest_zeros(ss, open_.omega_ref))
+
+
+def _lqg_voltage(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray, L: np.ndarray,
+                 excitation: np.ndarray, *, duration: float) -> ActuatorVoltage:
+    """:func:`actuator_voltage` of the LQG loop ``u = -K x_hat``, the filter started at
+    ``x_hat = 0``, in the coordinates ``(x, e = x - x_hat)``.
+
+    There the loop is block triangular, ``[[A - B K, B K], [0, A - L C]]`` with
+    ``u = -K x + K e`` and ``e(0) = x(0)``: the filter's fast modes drive the plant, not the
+    other way round. In the coordinates ``(x, x_hat)`` of :attr:`LQGDesign.closed_loop` the
+    same rms is a small quadratic form of a Lyapunov solution whose coupling blocks are of the
+    size of ``L C`` (``|L|`` about 1e7 with the sweep's ``V = 1e-6 I``): on the shipped run a
+    change of ``A`` by 1e-12 relative moved it by 1e-1 at ``rho = 100`` (by 1e-9 here).
+    """
+    n = A.shape[0]
+    loop = np.block([[A - B @ K, B @ K], [np.zeros((n, n)), A - L @ C]])
+    X = np.asarray(excitation, dtype=float)
+    return actuator_voltage(loop, np.hstack([-K, K]), np.block([[X, X], [X, X]]),
+                            duration=duration)
 
 
 def _nearest_zeros(ss: StateSpace, omega: np.ndarray) -> np.ndarray:

@@ -45,6 +45,17 @@ def _rms_dual(Ac, U, x0, duration):
     return np.array(out)
 
 
+def _rms_modal(Ac, U, x0, duration):
+    """RMS of u = U x, x' = Ac x, x(0) = x0 over [0, T] from the eigenvectors of Ac:
+    u(t) = sum_j a_j exp(lam_j t), int_0^T u u* dt = sum_jk a_j conj(a_k) (exp(s_jk T) - 1) / s_jk
+    with s_jk = lam_j + conj(lam_k)."""
+    lam, V = np.linalg.eig(Ac)
+    a = (U @ V) * np.linalg.solve(V, x0.astype(complex))[None, :]
+    s = lam[:, None] + lam.conj()[None, :]
+    integral = np.expm1(s * duration) / s
+    return np.sqrt(np.einsum("ij,jk,ik->i", a, integral, a.conj()).real / duration)
+
+
 def test_one_point_of_the_tradeoff(truth):
     _, ss, x0 = truth
     A, B, C = ss.A, ss.B, ss.C
@@ -123,6 +134,39 @@ def test_the_peak_is_the_largest_of_its_samples(truth, duration, rank):
     # the same samples: both products of n factors Phi agree to round-off (~1e-13 measured
     # against a long-double recurrence; 1e-11 leaves margin)
     np.testing.assert_allclose(volt.peak, np.sqrt(peak2), rtol=1e-11)
+
+
+def test_lqg_voltages_of_the_sweep_are_those_of_the_loop_and_robust(truth):
+    """The LQG points of the sweep: the rms voltage of u = -K x_hat with the filter started at
+    x_hat = 0, against the closed loop's modal solution in its coordinates (x, x_hat) for a
+    slower filter (V = 1e-2 I); and, for the sweep's own fast filter (V = 1e-6 I, |L| ~ 1e7),
+    unchanged by a change of A at round-off level, also at small gains, where the voltage is a
+    small part of a stiff loop's response."""
+    from design.compensators.lqg import lqg
+
+    _, ss, x0 = truth
+    A, B, C = ss.A, ss.B, ss.C
+    ex = np.outer(x0, x0)
+    rho = [1e2, 1.0, 1e-4]
+    slow = tradeoff(ss, QA, np.eye(2), np.eye(10), excitation=ex, duration=T, rho=rho,
+                    designs=("LQG",), V=1e-2 * np.eye(2))
+    for k, rh in enumerate(slow.rho):
+        loop = lqg(A, B, C, QA, rh * np.eye(2), W=np.eye(10), V=1e-2 * np.eye(2)).closed_loop
+        # rtol: the two agree to 3e-9 or better here (the modal solution's eigenvectors of a
+        # loop whose poles span 10 to 1.6e6 rad/s set the limit)
+        np.testing.assert_allclose(slow.u_rms[0, k], _rms_modal(
+            loop.A, loop.output, np.concatenate([x0, np.zeros(10)]), T), rtol=1e-7)
+    fast = tradeoff(ss, QA, np.eye(2), np.eye(10), excitation=ex, duration=T, rho=rho,
+                    designs=("LQG",))
+    rng = np.random.default_rng(7)
+    moved = ss.replace(A=A * (1 + 1e-12 * rng.standard_normal(A.shape)))
+    again = tradeoff(moved, QA, np.eye(2), np.eye(10), excitation=ex, duration=T, rho=rho,
+                     designs=("LQG",))
+    # 1e-12 in A moves the filter gain by ~1e-6 relative and the voltages by 2e-8 or less
+    # (measured); computed in the coordinates (x, x_hat) they moved by 3e-6 to 2e-5 here, and
+    # by up to 1e-1 at rho = 100 on the shipped run's identified model
+    np.testing.assert_allclose(again.u_rms, fast.u_rms, rtol=1e-6)
+    assert np.all(fast.u_rms[0, 0] < fast.u_rms[0, -1])  # less gain, less voltage
 
 
 def test_weight_for_voltage_meets_the_limit(truth):
