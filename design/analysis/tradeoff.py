@@ -391,10 +391,11 @@ def _lqg_voltage(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray, L: 
 
     There the loop is block triangular, ``[[A - B K, B K], [0, A - L C]]`` with
     ``u = -K x + K e`` and ``e(0) = x(0)``: the filter's fast modes drive the plant, not the
-    other way round. In the coordinates ``(x, x_hat)`` of :attr:`LQGDesign.closed_loop` the
-    same rms is a small quadratic form of a Lyapunov solution whose coupling blocks are of the
-    size of ``L C`` (``|L|`` about 1e7 with the sweep's ``V = 1e-6 I``): on the shipped run a
-    change of ``A`` by 1e-12 relative moved it by 1e-1 at ``rho = 100`` (by 1e-9 here).
+    other way round. In the coordinates ``(x, x_hat)`` of
+    :attr:`design.compensators.lqg.LQGDesign.closed_loop` the same rms is a small quadratic
+    form of a Lyapunov solution whose coupling blocks are of the size of ``L C`` (``|L|`` about
+    1e7 with the sweep's ``V = 1e-6 I``): on the shipped run a change of ``A`` by 1e-12
+    relative moved it by 1e-1 at ``rho = 100`` (by 1e-9 here).
     """
     n = A.shape[0]
     loop = np.block([[A - B @ K, B @ K], [np.zeros((n, n)), A - L @ C]])
